@@ -1,0 +1,83 @@
+"""The three compute budgets of the course, defined once.
+
+``smoke``: CI runs a whole notebook in about a minute on 2 cores (proves the code runs end to end).
+``grade``: the autograder's training checks, each a few minutes.
+``full``: the default for students; reaches the results the notebook promises in the stated wall time.
+
+Notebooks read the budget in a cell tagged ``parameters`` (papermill convention)::
+
+    BUDGET = os.environ.get("RLKIT_BUDGET", "full")   # smoke | grade | full
+    B = budget("01_spinning_up_concepts", BUDGET)
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+BUDGET_NAMES = ("smoke", "grade", "full")
+DEFAULT_BUDGET = "full"
+
+# notebook -> budget -> parameters. Every notebook lists the same keys in all three budgets.
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
+    "00_setup": {
+        "smoke": {"video_steps": 20, "minutes": 0.5},
+        "grade": {"video_steps": 20, "minutes": 0.5},
+        "full": {"video_steps": 200, "minutes": 1},
+    },
+    "01_spinning_up_concepts": {
+        "smoke": {"mc_episodes": 30, "rs_iterations": 3, "rs_seeds": (0,), "minutes": 1},
+        "grade": {"mc_episodes": 200, "rs_iterations": 40, "rs_seeds": (0, 1, 2), "minutes": 2},
+        "full": {"mc_episodes": 2000, "rs_iterations": 60, "rs_seeds": (0, 1, 2, 3, 4), "minutes": 3},
+    },
+}
+
+
+@dataclass(frozen=True)
+class Budget:
+    """The parameters one notebook runs with under one budget; read them as attributes (``B.mc_episodes``)."""
+
+    notebook: str
+    name: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __getattr__(self, key: str) -> Any:
+        params = object.__getattribute__(self, "params")
+        if key in params:
+            return params[key]
+        raise AttributeError(
+            f"budget {self.name!r} of notebook {self.notebook!r} has no parameter {key!r}; "
+            f"it has: {', '.join(sorted(params))}. Add it to rlkit/budget.py SETTINGS."
+        )
+
+    def __getitem__(self, key: str) -> Any:
+        return self.__getattr__(key)
+
+    def __str__(self) -> str:
+        items = ", ".join(f"{k}={v}" for k, v in self.params.items())
+        return f"{self.notebook} [{self.name}]: {items}"
+
+
+def budget_name(name: str | None = None) -> str:
+    """Resolve the budget: an explicit name, else RLKIT_BUDGET, else nbgrader's autograde mode, else full."""
+    if name is None:
+        name = os.environ.get("RLKIT_BUDGET")
+    if name is None and os.environ.get("NBGRADER_EXECUTION") == "autograde":
+        name = "grade"
+    name = (name or DEFAULT_BUDGET).strip().lower()
+    if name not in BUDGET_NAMES:
+        raise ValueError(
+            f"unknown budget {name!r}: choose one of {', '.join(BUDGET_NAMES)} "
+            "(set RLKIT_BUDGET=smoke|grade|full, or pass the name)."
+        )
+    return name
+
+
+def budget(notebook: str, name: str | None = None) -> Budget:
+    """The parameters of ``notebook`` (e.g. ``"03_ppo"``) under budget ``name`` (default: see budget_name)."""
+    if notebook not in SETTINGS:
+        raise KeyError(f"no budgets for notebook {notebook!r}; known: {', '.join(SETTINGS)}")
+    resolved = budget_name(name)
+    return Budget(notebook=notebook, name=resolved, params=dict(SETTINGS[notebook][resolved]))

@@ -1,0 +1,123 @@
+"""The `rlkit` command: doctor, course build/release/reference, grade."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def _doctor(args: argparse.Namespace) -> int:
+    from rlkit.doctor import run_doctor
+
+    return run_doctor()
+
+
+def _course_build(args: argparse.Namespace) -> int:
+    from rlkit.course.build import build
+    from rlkit.course.notebook import NotebookError
+
+    try:
+        report = build(check=args.check)
+    except NotebookError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    for problem in report.problems:
+        print(f"error: {problem}", file=sys.stderr)
+    if args.check:
+        if not report.problems:
+            print("notebooks/ is up to date with solutions/ and holds no solution text.")
+    else:
+        for path in report.written:
+            print(f"wrote {path}")
+        if not report.written:
+            print("notebooks/ already up to date.")
+    return 1 if report.problems else 0
+
+
+def _course_release(args: argparse.Namespace) -> int:
+    from rlkit.course.release import release
+
+    try:
+        files = release(Path(args.out))
+    except FileExistsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote the student bundle to {args.out} ({len(files)} files). Students run: python3 bootstrap.py lab")
+    return 0
+
+
+def _course_reference(args: argparse.Namespace) -> int:
+    from rlkit.grading.reference import make_reference
+
+    for path in make_reference(args.assignment, budget=args.budget):
+        print(f"wrote {path}")
+    return 0
+
+
+def _grade(args: argparse.Namespace) -> int:
+    from rlkit.grading.runner import GradeOptions, grade_all
+
+    options = GradeOptions(budget=args.budget, jobs=args.jobs, cell_timeout_s=args.cell_timeout,
+                           test_timeout_s=args.test_timeout, submission_timeout_s=args.submission_timeout,
+                           memory_mb=args.memory_mb, force=args.force, seed=args.seed)
+    submissions = Path(args.submissions)
+    try:
+        t0 = time.monotonic()
+        print(f"grading {args.assignment} from {submissions} into {args.out} (budget {args.budget}, -j {args.jobs})")
+        records = grade_all(args.assignment, submissions, Path(args.out), options)
+    except (FileNotFoundError, KeyError) as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    graded = sum(1 for r in records if r["status"] not in ("grader_error",))
+    print(f"done: {graded}/{len(records)} submissions graded in {time.monotonic() - t0:.0f} s; "
+          f"see {Path(args.out) / 'grades.csv'}")
+    return 0 if graded == len(records) else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rlkit", description="The rlkit deep-RL course kit.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("doctor", help="check versions, MuJoCo physics, offscreen rendering and torch threads")
+    p.set_defaults(func=_doctor)
+
+    course = sub.add_parser("course", help="build, release and make reference data for the course")
+    csub = course.add_subparsers(dest="course_command", required=True)
+    p = csub.add_parser("build", help="write notebooks/ (student versions) from solutions/")
+    p.add_argument("--check", action="store_true", help="fail if notebooks/ is stale or holds solution text")
+    p.set_defaults(func=_course_build)
+    p = csub.add_parser("release", help="write the student bundle")
+    p.add_argument("out", help="an empty or new folder")
+    p.set_defaults(func=_course_release)
+    p = csub.add_parser("reference", help="regenerate data/ reference curves by grading the solutions")
+    p.add_argument("assignment")
+    p.add_argument("--budget", default="full")
+    p.set_defaults(func=_course_reference)
+
+    p = sub.add_parser("grade", help="autograde a folder of submissions")
+    p.add_argument("assignment", help="e.g. 01_spinning_up_concepts")
+    p.add_argument("submissions", help="folder with one notebook or one folder per student")
+    p.add_argument("--out", required=True, help="results folder (results JSON + feedback per student, grades.csv)")
+    p.add_argument("-j", "--jobs", type=int, default=1, help="submissions graded in parallel")
+    p.add_argument("--budget", default="grade", choices=("smoke", "grade", "full"))
+    p.add_argument("--cell-timeout", type=float, default=300.0, help="seconds per notebook cell")
+    p.add_argument("--test-timeout", type=float, default=120.0, help="seconds per check (training checks "
+                   "may set their own)")
+    p.add_argument("--submission-timeout", type=float, default=1800.0, help="seconds per submission in all")
+    p.add_argument("--memory-mb", type=int, default=6000, help="memory cap of each kernel")
+    p.add_argument("--seed", type=int, default=None, help="the grader's seed for hidden inputs (default: fresh)")
+    p.add_argument("--force", action="store_true", help="regrade submissions that are already graded")
+    p.set_defaults(func=_grade)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `rlkit` console command."""
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The offline autograder: fresh kernel per submission, verdicts computed in the grader's own process."""

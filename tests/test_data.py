@@ -1,0 +1,72 @@
+"""rlkit.data: manifest round trip, tamper detection, curves, missing-file messages."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rlkit import data
+
+
+@pytest.fixture()
+def data_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("RLKIT_DATA", str(tmp_path))
+    return tmp_path
+
+
+PROV = {"command": "python -m rlkit.reference ppo --seeds 0 1", "seeds": [0, 1], "notes": "test"}
+
+
+def test_register_verify_round_trip(data_dir):
+    (data_dir / "curves").mkdir()
+    f = data_dir / "curves" / "a.bin"
+    f.write_bytes(b"hello")
+    data.register(f, PROV)
+    data.verify("curves/a.bin")
+    entry = data.manifest()["curves/a.bin"]
+    assert entry["bytes"] == 5 and len(entry["sha256"]) == 64
+    prov = entry["provenance"]
+    assert set(data.PROVENANCE_KEYS) <= set(prov)
+    assert prov["seeds"] == [0, 1] and "torch" in prov["versions"] and "CPU" in prov["machine"]
+    text = (data_dir / "MANIFEST.json").read_text()
+    data.register("curves/a.bin", {**PROV, "created": prov["created"]})
+    assert (data_dir / "MANIFEST.json").read_text() == text  # deterministic
+    assert text == json.dumps(json.loads(text), indent=2, sort_keys=True) + "\n"
+
+
+def test_tampered_file_fails_verify(data_dir):
+    f = data_dir / "ref.csv"
+    f.write_text("seed,eval_return\n0,1\n")
+    data.register("ref.csv", PROV)
+    f.write_text("seed,eval_return\n0,2\n")
+    with pytest.raises(data.DataError, match=r"ref\.csv") as err:
+        data.verify("ref.csv")
+    assert "python -m rlkit.reference ppo" in str(err.value)
+    with pytest.raises(data.DataError):
+        data.load_curve("ref.csv")
+    assert len(data.verify_all()) == 1
+
+
+def test_write_and_load_curve(data_dir):
+    rows = [{"seed": s, "env_steps": t, "wall_s": t / 10, "eval_return": float(s + t)}
+            for s in (0, 1) for t in (0, 100)]
+    path = data.write_curve("ppo/ref.csv", rows, PROV)
+    assert path == data_dir / "ppo" / "ref.csv"
+    cols = data.load_curve("ppo/ref.csv")
+    assert list(cols) == ["seed", "env_steps", "wall_s", "eval_return"]
+    np.testing.assert_array_equal(cols["eval_return"], [0, 100, 1, 101])
+    assert path.read_text().splitlines()[1] == "0,0,0.0,0.0"
+    assert data.verify_all() == []
+
+
+def test_missing_file_names_it_and_its_command(data_dir):
+    f = data_dir / "gone.csv"
+    f.write_text("x\n1\n")
+    data.register("gone.csv", PROV)
+    f.unlink()
+    with pytest.raises(FileNotFoundError, match=r"gone\.csv.*python -m rlkit\.reference ppo"):
+        data.data_path("gone.csv")
+    with pytest.raises(FileNotFoundError, match="not listed"):
+        data.data_path("never.csv")
+    with pytest.raises(ValueError):
+        data.register(f.parent.parent / "outside.csv", PROV)
