@@ -82,9 +82,11 @@ def course_env() -> dict[str, str]:
     return env
 
 
-def lab_command(py: Path, port: int | None = None, open_browser: bool = True) -> list[str]:
+def lab_command(py: Path, port: int | None = None, open_browser: bool = True, extra: tuple[str, ...] = ()) -> list[str]:
     """The JupyterLab command that serves notebooks/ (also used by the test that checks it)."""
-    cmd = [str(py), "-m", "jupyterlab", f"--ServerApp.root_dir={ROOT / 'notebooks'}"]
+    cmd = [str(py), "-m", "jupyterlab", f"--ServerApp.root_dir={ROOT / 'notebooks'}", *extra]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-root")  # containers and CI machines often run as root
     if port is not None:
         cmd.append(f"--ServerApp.port={port}")
     if not open_browser:

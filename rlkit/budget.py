@@ -28,16 +28,19 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "full": {"video_steps": 200, "minutes": 1},
     },
     "01_spinning_up_concepts": {
-        "smoke": {"mc_episodes": 30, "rs_iterations": 3, "rs_seeds": (0,), "minutes": 1},
-        "grade": {"mc_episodes": 200, "rs_iterations": 40, "rs_seeds": (0, 1, 2), "minutes": 2},
-        "full": {"mc_episodes": 2000, "rs_iterations": 60, "rs_seeds": (0, 1, 2, 3, 4), "minutes": 3},
+        # rs_*: random-search training (the grader trains rs_seeds); demo_*: the notebook's own runs
+        "smoke": {"mc_sizes": (10, 30), "rs_iterations": 3, "rs_seeds": (0,), "demo_seeds": (0,), "minutes": 1},
+        "grade": {"mc_sizes": (10, 30), "rs_iterations": 40, "rs_seeds": (0, 1, 2), "demo_seeds": (0,),
+                  "minutes": 2},
+        "full": {"mc_sizes": (10, 30, 100, 300, 1000), "rs_iterations": 60, "rs_seeds": (0, 1, 2, 3, 4),
+                 "demo_seeds": (0, 1, 2, 3, 4), "minutes": 3},
     },
 }
 
 
 @dataclass(frozen=True)
 class Budget:
-    """The parameters one notebook runs with under one budget; read them as attributes (``B.mc_episodes``)."""
+    """The parameters one notebook runs with under one budget; read them as attributes (``B.rs_iterations``)."""
 
     notebook: str
     name: str

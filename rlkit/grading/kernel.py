@@ -33,7 +33,7 @@ class CellResult:
 
     @property
     def error_line(self) -> str:
-        return f"{self.error_type}: {self.error}" if self.error_type else self.status
+        return f"{self.error_type}: {self.error}" if self.error_type else f"{self.status}: {self.error}"
 
 
 @dataclass
@@ -161,11 +161,8 @@ class GradingKernel:
                     result.error = f"printed more than {self.limits.max_output_bytes // 1000} kB"
                     self.km.interrupt_kernel()
                     interrupted_at = time.monotonic()
-            elif kind == "error":
-                if result.status == "ok":
-                    result.status = "error"
-                    if content.get("ename") == "MemoryError":
-                        result.status = "memory"
+            elif kind == "error" and result.status == "ok":  # after a timeout the error is our interrupt
+                result.status = "memory" if content.get("ename") == "MemoryError" else "error"
                 result.error_type = content.get("ename", "")
                 result.error = (content.get("evalue", "") or "")[:2000]
             elif kind == "status" and content.get("execution_state") == "idle":

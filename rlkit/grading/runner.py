@@ -36,7 +36,7 @@ from rlkit.grading.sanitize import SubmissionError, find_notebook, load_submissi
 GRADER_VERSION = "1"
 MAX_PROBE_BYTES = 50_000_000
 # submission problems, worst first: the status column shows the first that applies
-SEVERITY = ("crashed", "memory", "timeout", "huge_output", "syntax_error", "exception", "deleted_cells",
+SEVERITY = ("crashed", "memory", "timeout", "huge_output", "syntax_error", "deleted_cells", "exception",
             "duplicated_cells", "reordered_cells", "edited_metadata")
 STATUS_OF_CELL = {"crashed": "crashed", "memory": "memory", "timeout": "timeout", "huge_output": "huge_output"}
 
@@ -367,10 +367,15 @@ def grade_all(assignment: str, submissions: Path, out: Path, options: GradeOptio
             f"({rec.get('seconds', 0):.0f} s)")
         return rec
 
+    pool = cf.ThreadPoolExecutor(max_workers=max(1, options.jobs))
     try:
-        with cf.ThreadPoolExecutor(max_workers=max(1, options.jobs)) as pool:
-            results = list(pool.map(work, entries))
+        futures = [pool.submit(work, entry) for entry in entries]
+        results = [f.result() for f in futures]
+    except BaseException:  # Ctrl-C or a crash: what finished is on disk; a rerun resumes from there
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
     finally:
+        pool.shutdown(wait=True)
         grader.close()
     write_grades_csv(out / "grades.csv", _all_records(out, entries))
     return results
