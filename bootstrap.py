@@ -118,6 +118,8 @@ def main(argv: list[str]) -> int:
         return subprocess.call(lab_command(py), cwd=ROOT, env=env)
     env.setdefault("MPLBACKEND", "Agg")
     env["RLKIT_BUDGET"] = env.get("RLKIT_BUDGET", "smoke")
+    env["RLKIT_STRICT_CHECKS"] = "1"  # a solution notebook whose self-check fails fails the run
+    env.setdefault("RLKIT_PROGRESS", "0")
     for cmd in test_commands(py):
         rc = run(cmd, env=env)
         if rc != 0:

@@ -36,7 +36,7 @@ def test_lab_serves_the_student_notebooks(tmp_path):
     cmd = bootstrap.lab_command(Path(sys.executable), port=port, open_browser=False,
                                 extra=(f"--IdentityProvider.token={token}", "--ServerApp.ip=127.0.0.1"))
     assert str(ROOT / "notebooks") in " ".join(cmd)
-    log = open(tmp_path / "lab.log", "w+b")  # noqa: SIM115 - closed in finally
+    log = open(tmp_path / "lab.log", "w+b")  # closed in finally
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
                             env={**bootstrap.course_env(), "JUPYTER_RUNTIME_DIR": str(tmp_path),
                                  "JUPYTER_CONFIG_DIR": str(tmp_path / "config")})

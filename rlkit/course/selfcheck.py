@@ -1,8 +1,9 @@
 """The one-line self-check in student notebooks: ``check("ex1_returns")`` prints pass or fail with a hint.
 
-It runs the exercise's *public* checks in the student's own kernel (advisory: the grader runs hidden checks in
-its own process). Failures print one line and a hint, never a wall of traceback. With RLKIT_STRICT_CHECKS=1
-(CI over the solutions) a failing check raises instead, so a broken solution fails the build.
+It runs the exercise's *public* checks in the student's own kernel. They are advisory: the grader runs hidden
+checks in its own process, and skips these while it grades. Failures print one line and a hint, never a wall
+of traceback. With RLKIT_STRICT_CHECKS=1 (CI over the solutions) a failing check raises instead, so a broken
+solution fails the build.
 """
 
 from __future__ import annotations
@@ -60,6 +61,9 @@ def checker(assignment: str) -> Callable[[str], bool]:
     """Build the notebook's ``check(exercise)`` function for one assignment."""
 
     def check(exercise: str) -> bool:
+        if os.environ.get("NBGRADER_EXECUTION") == "autograde":
+            print(f"(self-check of {exercise} skipped while grading: the grader runs its own checks)")
+            return True
         namespace = sys._getframe(1).f_globals
         results = run_public(assignment, exercise, namespace)
         failed = [(n, o) for n, o in results if o.score < 1.0]
