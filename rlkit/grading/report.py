@@ -54,6 +54,8 @@ def _curve_figure(test: dict[str, Any]) -> str:
     series = {f"your seed {s}": (np.asarray(c["x"]), np.asarray(c["y"])) for s, c in curves.items()}
     plot_learning_curve(ax, series, reference=band, xlabel=details.get("x_label", "env steps"),
                         ylabel=details.get("y_label", "return"), title=test["name"])
+    if details.get("x_log"):
+        ax.set_xscale("log")
     if details.get("threshold") is not None:
         ax.axhline(details["threshold"], color="k", ls=":", lw=1, label="threshold")
         ax.legend(fontsize=7)
@@ -85,7 +87,7 @@ def feedback_html(rec: dict[str, Any]) -> str:
     return f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>{e(rec['assignment'])}: {e(rec['student'])}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{border-bottom:1px solid #ddd;
-padding:4px 8px;text-align:left;vertical-align:top}}table{{border-collapse:collapse}}</style></head><body>
+padding:4px 8px;text-align:left;vertical-align:top}}td:last-child{{white-space:nowrap}}table{{border-collapse:collapse}}</style></head><body>
 <h1>{e(rec['assignment'])}</h1>
 <p>Student <b>{e(rec['student'])}</b>: <b>{rec['score']:g} / {rec['max_score']:g}</b> points, status
 <b>{e(rec['status'])}</b>.</p>{message}

@@ -285,7 +285,8 @@ def _make_random_search(rng: np.random.Generator, budget: Budget) -> tuple[list[
         if notes:
             msg += ". " + "; ".join(notes)
         return Outcome(score, msg, {"per_seed_returns": per_seed, "curves": curves, "reference": REFERENCE_CURVE,
-                                    "threshold": RS_THRESHOLD, "x_label": "env steps", "y_label": "episode return"})
+                                    "threshold": RS_THRESHOLD, "x_label": "env steps", "y_label": "episode return",
+                                    "x_log": True})
 
     return probes, verify
 
