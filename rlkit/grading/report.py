@@ -87,7 +87,8 @@ def feedback_html(rec: dict[str, Any]) -> str:
     return f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>{e(rec['assignment'])}: {e(rec['student'])}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{border-bottom:1px solid #ddd;
-padding:4px 8px;text-align:left;vertical-align:top}}td:last-child{{white-space:nowrap}}table{{border-collapse:collapse}}</style></head><body>
+padding:4px 8px;text-align:left;vertical-align:top}}td:last-child{{white-space:nowrap}}
+table{{border-collapse:collapse}}</style></head><body>
 <h1>{e(rec['assignment'])}</h1>
 <p>Student <b>{e(rec['student'])}</b>: <b>{rec['score']:g} / {rec['max_score']:g}</b> points, status
 <b>{e(rec['status'])}</b>.</p>{message}
