@@ -67,7 +67,7 @@ def ensure_env() -> Path:
         extra = ["--extra-index-url", os.environ["RLKIT_TORCH_INDEX"]]
     if run([*pip, *extra, "-r", "requirements.lock"]) != 0:
         sys.exit("Installing requirements.lock failed (see pip's message above). Fix it and rerun this command.")
-    if run([*pip, "--no-deps", "--no-build-isolation", "-e", "."]) != 0:
+    if run([*pip, "--no-deps", "-e", "."]) != 0:
         sys.exit("Installing rlkit itself failed (see above).")
     STAMP.write_text(stamp)
     return py

@@ -66,7 +66,7 @@ class Budget:
 def budget_name(name: str | None = None) -> str:
     """Resolve the budget: an explicit name, else RLKIT_BUDGET, else nbgrader's autograde mode, else full."""
     if name is None:
-        name = os.environ.get("RLKIT_BUDGET")
+        name = os.environ.get("RLKIT_BUDGET") or None  # an empty variable counts as unset
     if name is None and os.environ.get("NBGRADER_EXECUTION") == "autograde":
         name = "grade"
     name = (name or DEFAULT_BUDGET).strip().lower()

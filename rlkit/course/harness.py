@@ -45,7 +45,11 @@ def run_probe(code: str, inputs_path: str, output_path: str, namespace: dict[str
     """Read inputs, evaluate the probe, and write the record atomically to ``output_path``."""
     inputs = decode(json.loads(Path(inputs_path).read_text()))
     record = evaluate_probe(code, inputs, namespace)
+    try:
+        text = json.dumps(record)
+    except (TypeError, ValueError) as exc:  # encode() should make this impossible; never blame the student
+        text = json.dumps({"ok": False, "error_type": "UnserializableResult", "error": str(exc)[:500]})
     tmp = output_path + ".tmp"
     with open(tmp, "w") as f:
-        json.dump(record, f)
+        f.write(text)
     os.replace(tmp, output_path)

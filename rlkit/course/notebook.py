@@ -100,9 +100,10 @@ def validate_metadata(nb: nbformat.NotebookNode, name: str) -> None:
         gid = meta.get("grade_id")
         if (meta["grade"] or meta["solution"] or meta["locked"]) and not (isinstance(gid, str) and GRADE_ID.match(gid)):
             raise NotebookError(f"{where}: needs a grade_id matching {GRADE_ID.pattern}.")
-        if gid in seen:
-            raise NotebookError(f"{where}: duplicate grade_id {gid!r}; grade_ids must be unique.")
-        seen.add(gid)
+        if isinstance(gid, str):
+            if gid in seen:
+                raise NotebookError(f"{where}: duplicate grade_id {gid!r}; grade_ids must be unique.")
+            seen.add(gid)
         if meta["grade"] and not isinstance(meta.get("points"), int | float):
             raise NotebookError(f"{where}: a grade cell needs numeric points.")
         if meta["grade"] and cell.cell_type == "markdown" and not meta["solution"]:

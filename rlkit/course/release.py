@@ -13,9 +13,9 @@ from pathlib import Path
 from rlkit.course.build import student_notebook
 from rlkit.course.notebook import REPO_ROOT, SOLUTIONS_DIR, dumps_notebook, iter_course_notebooks, read_notebook
 
-# Paths under rlkit/ that students never get. Reference implementations of what students write are added
-# here as the course grows (e.g. "algos/vpg.py").
-INSTRUCTOR_ONLY: tuple[str, ...] = ("grading/hidden",)
+# Paths under rlkit/ that students never get: the hidden checks, and algos/, the reference implementations of
+# what students write in the notebooks (reward-to-go, GAE, policy-gradient and PPO losses, ...).
+INSTRUCTOR_ONLY: tuple[str, ...] = ("grading/hidden", "algos")
 INSTALL_FILES = ("pyproject.toml", "requirements.lock", "environment.yml", "bootstrap.py")
 
 STUDENT_README = """# rlkit: a deep-RL course, student edition

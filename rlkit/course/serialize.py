@@ -23,12 +23,20 @@ def encode(obj: Any, depth: int = 0) -> Any:
         return obj
     if isinstance(obj, int | float):
         return obj
+    if isinstance(obj, complex):
+        return {OPAQUE_TAG: repr(obj)[:200], "type": "complex"}
     if isinstance(obj, np.generic):
-        return obj.item()
+        if obj.dtype.kind in "biuf":
+            return obj.item()
+        return {OPAQUE_TAG: repr(obj)[:200], "type": type(obj).__name__}
     if type(obj).__module__.startswith("torch") and hasattr(obj, "detach"):
-        obj = obj.detach().cpu().numpy()
+        tensor = obj.detach().cpu()
+        try:
+            obj = tensor.numpy()
+        except TypeError:  # dtypes numpy lacks (bfloat16, ...): widen to float64
+            obj = tensor.double().numpy()
     if isinstance(obj, np.ndarray):
-        if obj.dtype == object or obj.dtype.kind not in "biufc":
+        if obj.dtype == object or obj.dtype.kind not in "biuf":
             return {OPAQUE_TAG: repr(obj)[:200], "type": "ndarray[object]"}
         return {ARRAY_TAG: obj.tolist(), "dtype": str(obj.dtype), "shape": list(obj.shape)}
     if isinstance(obj, list | tuple):

@@ -328,9 +328,9 @@ def grade_all(assignment: str, submissions: Path, out: Path, options: GradeOptio
     """Grade a folder of submissions into ``out`` (results JSON + feedback HTML per student, grades.csv)."""
     from rlkit.grading.report import write_feedback, write_grades_csv
 
-    out.mkdir(parents=True, exist_ok=True)
     entries = list_submissions(submissions)
     grader = Grader(assignment, options)
+    out.mkdir(parents=True, exist_ok=True)
     lock = threading.Lock()
     records: dict[str, dict[str, Any]] = {}
 
