@@ -35,6 +35,28 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "full": {"mc_sizes": (10, 30, 100, 300, 1000), "rs_iterations": 60, "rs_seeds": (0, 1, 2, 3, 4),
                  "demo_seeds": (0, 1, 2, 3, 4), "minutes": 3},
     },
+    "02_policy_gradient": {
+        # train_*: the graded REINFORCE check (CartPole-v1, stops at 500); demo_seeds: the notebook's own runs
+        # (CartPole and the GAE comparison); gae_*: the lambda comparison; pendulum_*: the continuous demo
+        "smoke": {"train_steps": 4_000, "train_seeds": (0,), "demo_seeds": (0,), "pendulum_steps": 2_000,
+                  "gae_lambdas": (0.0, 1.0), "gae_steps": 2_000, "minutes": 1},
+        "grade": {"train_steps": 100_000, "train_seeds": (0, 1, 2), "demo_seeds": (0,), "pendulum_steps": 2_000,
+                  "gae_lambdas": (0.0, 1.0), "gae_steps": 2_000, "minutes": 3},
+        "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2),
+                 "pendulum_steps": 200_000, "gae_lambdas": (0.0, 0.9, 0.97, 1.0), "gae_steps": 100_000, "minutes": 4},
+    },
+    "03_ppo": {
+        # train_*: the graded PPO check (InvertedPendulum-v5, stops at 1000); demo_seeds: the notebook's own
+        # InvertedPendulum runs (none while grading: the grader trains train_seeds itself); diagnostic_steps:
+        # each Pendulum / HalfCheetah diagnostics run; cheetah_steps: the HalfCheetah run; eval_episodes: per
+        # evaluation in the notebook's own runs (the presets' 10 in full)
+        "smoke": {"train_steps": 4_096, "train_seeds": (0,), "demo_seeds": (0,), "diagnostic_steps": 4_096,
+                  "cheetah_steps": 4_096, "eval_episodes": 2, "minutes": 1},
+        "grade": {"train_steps": 100_000, "train_seeds": (0, 1, 2), "demo_seeds": (), "diagnostic_steps": 2_048,
+                  "cheetah_steps": 2_048, "eval_episodes": 1, "minutes": 3},
+        "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2),
+                 "diagnostic_steps": 150_000, "cheetah_steps": 1_000_000, "eval_episodes": 10, "minutes": 15},
+    },
 }
 
 

@@ -1,4 +1,4 @@
-"""The `rlkit` command: doctor, course build/release/reference, grade."""
+"""The `rlkit` command: doctor, course build/release/reference, curves, bench, grade."""
 
 from __future__ import annotations
 
@@ -76,6 +76,46 @@ def _grade(args: argparse.Namespace) -> int:
     return 0 if graded == len(records) else 1
 
 
+def _parse_sets(items: list[str]) -> dict[str, object]:
+    """``--set key=value`` pairs as config overrides (values parsed as Python literals where they parse)."""
+    import ast
+
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"error: --set expects key=value, got {item!r}")
+        try:
+            out[key.strip()] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key.strip()] = value
+    return out
+
+
+def _curves(args: argparse.Namespace) -> int:
+    from rlkit.onpolicy.curves import make_curves
+
+    try:
+        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, **_parse_sets(args.set))
+    except (KeyError, TypeError) as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from rlkit import bench
+
+    if args.what == "ppo-vs-sb3":
+        from rlkit.onpolicy.presets import preset
+
+        bench.ppo_vs_sb3(args.env_id or "HalfCheetah-v5", steps=args.steps or 100_000, rounds=args.rounds,
+                         config=preset("ppo", args.env_id or "HalfCheetah-v5"))
+    if args.what == "go2":
+        bench.go2_throughput(num_envs=args.num_envs, steps=args.steps or 51_200, rounds=args.rounds)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rlkit", description="The rlkit deep-RL course kit.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -95,6 +135,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("assignment")
     p.add_argument("--budget", default="full")
     p.set_defaults(func=_course_reference)
+
+    p = sub.add_parser("curves", help="train a preset over seeds and write its reference curve to data/")
+    p.add_argument("algo", choices=("vpg", "ppo"))
+    p.add_argument("env_id", help="e.g. HalfCheetah-v5 (see rlkit.onpolicy.presets)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("-j", "--jobs", type=int, default=1, help="seeds trained in parallel processes")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    p.set_defaults(func=_curves)
+
+    p = sub.add_parser("bench", help="throughput benchmarks, printed as ratios within one run")
+    p.add_argument("what", choices=("ppo-vs-sb3", "go2"))
+    p.add_argument("--env-id", default=None, help="ppo-vs-sb3: default HalfCheetah-v5")
+    p.add_argument("--num-envs", type=int, default=256, help="go2: robots stepped together")
+    p.add_argument("--steps", type=int, default=None, help="env steps per round and contender "
+                   "(default 100,000; go2: 51,200 per variant)")
+    p.add_argument("--rounds", type=int, default=3, help="alternating rounds (medians are reported)")
+    p.set_defaults(func=_bench)
 
     p = sub.add_parser("grade", help="autograde a folder of submissions")
     p.add_argument("assignment", help="e.g. 01_spinning_up_concepts")

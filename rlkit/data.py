@@ -15,13 +15,14 @@ import json
 import os
 import platform
 import sys
-import tempfile
 from collections.abc import Iterable, Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rlkit.atomic import atomic_open, atomic_write_text
 
 DATA_DIR = Path(os.environ.get("RLKIT_DATA") or Path(__file__).resolve().parents[1] / "data")
 MANIFEST = "MANIFEST.json"
@@ -68,14 +69,7 @@ def _write_manifest(entries: Mapping[str, Any]) -> None:
     root = data_dir()
     root.mkdir(parents=True, exist_ok=True)
     text = json.dumps(entries, indent=2, sort_keys=True, ensure_ascii=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=".MANIFEST.", suffix=".json", dir=root)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, root / MANIFEST)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(root / MANIFEST, text)
 
 
 def _sha256(path: Path) -> str:
@@ -195,14 +189,11 @@ def write_curve(name: str | Path, rows: Iterable[Mapping[str, Any]], provenance:
         columns.extend(k for k in row if k not in columns)
     key = _key(name)
     path = data_dir() / key
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".curve.", suffix=".csv", dir=path.parent)
-    with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
+    with atomic_open(path, "w", newline="", encoding="utf-8") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(columns)
         for row in rows:
             writer.writerow([_cell(row[c]) if c in row else "" for c in columns])
-    os.replace(tmp, path)
     register(key, provenance)
     return path
 

@@ -60,13 +60,19 @@ def eval_seeds(n_episodes: int, seeds: Sequence[int] | None = None) -> tuple[int
     return (base + extra)[:n_episodes]
 
 
-def _to_env_action(action: object) -> np.ndarray | int:
-    """Turn a policy's output (int, numpy, or torch) into something ``env.step`` accepts."""
+def _to_env_action(action: object, space: gym.Space | None = None) -> np.ndarray | int:
+    """Turn a policy's output (int, numpy, or torch) into something ``env.step`` accepts.
+
+    Box actions are clipped to the space's bounds, as the training rollouts clip their samples: a mean
+    action outside the bounds would otherwise pay control costs on an action the env never applies.
+    """
     if isinstance(action, torch.Tensor):
         action = action.detach().cpu().numpy()
     arr = np.asarray(action)
     if arr.ndim == 0 and np.issubdtype(arr.dtype, np.integer):
         return int(arr)
+    if isinstance(space, gym.spaces.Box):
+        return np.clip(arr, space.low, space.high).astype(space.dtype, copy=False)
     return arr
 
 
@@ -106,7 +112,8 @@ def evaluate(
             while not done:
                 if obs_normalizer is not None:
                     obs = obs_normalizer.normalize(obs)
-                obs, reward, terminated, truncated, _ = eval_env.step(_to_env_action(policy(obs)))
+                action = _to_env_action(policy(obs), eval_env.action_space)
+                obs, reward, terminated, truncated, _ = eval_env.step(action)
                 returns[i] += float(reward)
                 lengths[i] += 1
                 done = terminated or truncated or (max_steps is not None and lengths[i] >= max_steps)

@@ -84,6 +84,9 @@ def _init_mlp(net: nn.Sequential, output_std: float) -> nn.Sequential:
     return net
 
 
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)  # log of the Gaussian's normalizer, per dimension
+
+
 class CategoricalActor(nn.Module):
     """Stochastic policy over ``n_actions`` discrete actions: pi(.|s) = Categorical(softmax(logits(s)))."""
 
@@ -116,6 +119,12 @@ class CategoricalActor(nn.Module):
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """log pi(a|s) for a batch of integer actions, shape ``(batch,)``."""
         return self.distribution(obs).log_prob(act.long())
+
+    def log_prob_and_entropy(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(log pi(a|s), H[pi(.|s)])`` per sample in one pass, without building a distribution object."""
+        log_p = self.logits_net(obs).log_softmax(-1)  # log pi(.|s)
+        entropy = -(log_p.exp() * log_p).sum(-1)  # H = -sum_a pi(a|s) log pi(a|s)
+        return log_p.gather(-1, act.long().unsqueeze(-1)).squeeze(-1), entropy
 
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """Sample a ~ pi(.|s), or take argmax of the logits when ``deterministic`` (used for evaluation)."""
@@ -159,6 +168,13 @@ class GaussianActor(nn.Module):
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """log pi(a|s) summed over action dimensions, shape ``(batch,)``."""
         return self.distribution(obs).log_prob(act)
+
+    def log_prob_and_entropy(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(log pi(a|s), H[pi(.|s)])`` per sample in closed form (faster than ``distribution`` in a PPO update)."""
+        z = (act - self.mu_net(obs)) * torch.exp(-self.log_std)  # (a - mu) / sigma
+        log_prob = -0.5 * z.square().sum(-1) - (self.log_std.sum() + z.shape[-1] * HALF_LOG_2PI)
+        entropy = (0.5 + HALF_LOG_2PI + self.log_std).sum().expand(z.shape[0])  # H = sum_i 1/2 log(2 pi e sigma_i^2)
+        return log_prob, entropy
 
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """Sample a ~ pi(.|s), or return the mean mu(s) when ``deterministic``; actions are not clipped."""

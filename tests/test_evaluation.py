@@ -101,3 +101,10 @@ def test_torch_policy_wraps_actors():
     result = evaluate(torch_policy(cat), "CartPole-v1", n_episodes=2)
     manual = evaluate(lambda o: int(cat(torch.as_tensor(o)[None]).argmax()), "CartPole-v1", n_episodes=2)
     np.testing.assert_array_equal(result.returns, manual.returns)
+
+
+def test_box_actions_are_clipped_to_the_bounds_like_the_training_rollouts():
+    """HalfCheetah's control cost reads the raw action: an unclipped mean of 5 would cost 25x more."""
+    clipped = evaluate(lambda obs: np.full(6, 5.0), "HalfCheetah-v5", n_episodes=1, max_steps=50)
+    at_bound = evaluate(lambda obs: np.ones(6), "HalfCheetah-v5", n_episodes=1, max_steps=50)
+    np.testing.assert_allclose(clipped.returns, at_bound.returns)

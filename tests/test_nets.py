@@ -129,3 +129,19 @@ def test_build_from_spec_rejects_unknown_class():
         build_from_spec({"class": "os.system", "obs_dim": 1})
     with pytest.raises(ValueError, match="unsupported activation"):
         Critic(3, activation="Softmax2d")
+
+
+def test_closed_form_log_prob_and_entropy_match_torch_distributions():
+    torch.manual_seed(0)
+    obs = torch.randn(9, 5)
+    gauss = GaussianActor(5, 3, log_std_init=-0.7)
+    act = torch.randn(9, 3)
+    lp, ent = gauss.log_prob_and_entropy(obs, act)
+    dist = gauss.distribution(obs)
+    torch.testing.assert_close(lp, dist.log_prob(act))
+    torch.testing.assert_close(ent, dist.entropy())
+    cat = CategoricalActor(5, 4)
+    a = torch.randint(0, 4, (9,))
+    lp, ent = cat.log_prob_and_entropy(obs, a)
+    torch.testing.assert_close(lp, cat.distribution(obs).log_prob(a))
+    torch.testing.assert_close(ent, cat.distribution(obs).entropy())

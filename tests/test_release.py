@@ -25,7 +25,9 @@ HIDDEN = ROOT / "rlkit" / "grading" / "hidden"
 # Gymnasium-loop idioms that solutions share with the released library (rlkit/evaluation.py, rlkit/video.py).
 # They give nothing away; every other solution line found in the bundle is a leak. Add to this set only a
 # line that is generic in the same way, never a line that solves an exercise.
-COMMON_IDIOMS = {"done = terminated or truncated", "action = policy(obs)", "if terminated or truncated:"}
+# Lines too generic to be anyone's solution: library code may contain them independently.
+COMMON_IDIOMS = {"done = terminated or truncated", "action = policy(obs)", "if terminated or truncated:",
+                 "with torch.no_grad():", "rng = np.random.default_rng(seed)"}
 # What the instructor ships on purpose: the check framework and the public checks. A hidden-check line that
 # also appears there (`def verify(results: list[ProbeResult]) -> Outcome:`) is vocabulary, not a secret.
 # The modules that define and document the markers (rlkit/course/notebook.py, build.py) name them in code.

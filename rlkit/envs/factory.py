@@ -9,6 +9,8 @@ import gymnasium as gym
 
 __all__ = ["DMC_PREFIX", "make_env", "parse_dmc_id"]
 
+GO2_PREFIX = "go2:"
+GO2_PREFIX = "go2:"
 DMC_PREFIX = "dmc:"
 
 _UNKNOWN_ID_ERRORS = (
@@ -61,6 +63,10 @@ def make_env(env_id: str, seed: int | None = None, render_mode: str | None = Non
     Extra ``kwargs`` go to ``gym.make`` (e.g. ``max_episode_steps``) or to :class:`~rlkit.envs.dmc.DMCEnv`
     (e.g. ``time_limit``, ``height``, ``width``). Seeding resets the env and seeds its spaces.
     """
+    if env_id.startswith(GO2_PREFIX):  # the bundled Go2 robot, one env (the batched one is make_vec_env's)
+        from rlkit.envs.go2 import make_go2_env
+
+        return make_go2_env(env_id, seed=seed, render_mode=render_mode, **kwargs)
     if env_id.startswith(DMC_PREFIX):
         from rlkit.envs.dmc import DMCEnv
 

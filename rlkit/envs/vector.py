@@ -50,6 +50,10 @@ def make_vec_env(
         raise ValueError(f"num_envs must be at least 1, got {num_envs}")
     if vectorization not in VECTORIZATIONS:
         raise ValueError(f"vectorization must be one of {VECTORIZATIONS}, got {vectorization!r}")
+    if env_id.startswith("go2:"):  # N robots in one batched MuJoCo env that records its own episode stats
+        from rlkit.envs.go2 import make_go2_vec_env
+
+        return make_go2_vec_env(env_id, num_envs, seed=seed, **kwargs)
     env_fns = [_env_thunk(env_id, seed + i, kwargs) for i in range(num_envs)]
     if vectorization == "sync":
         venv: gym.vector.VectorEnv = SyncVectorEnv(env_fns, autoreset_mode=AutoresetMode.SAME_STEP)

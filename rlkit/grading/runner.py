@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from rlkit.atomic import atomic_write_text
 from rlkit.budget import budget
 from rlkit.course.build import student_notebook
 from rlkit.course.exercise import Check, Outcome, ProbeResult, Suite
@@ -71,13 +72,7 @@ class TestResult:
 
 def atomic_write(path: Path, text: str) -> None:
     """Write ``text`` so that readers see the old file or the new one, never half of one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write_text(path, text)
 
 
 def sha256_of(path: Path) -> str:
@@ -161,6 +156,9 @@ class Grader:
             tests = self._execute(work / "submission", rebuilt, problems, t0)
         finally:
             shutil.rmtree(work, ignore_errors=True)
+        for t in tests:  # a check that ran out of time or killed the kernel marks the submission too
+            if t.status in STATUS_OF_CELL and not any(t.name in p for p in problems.get(t.status, [])):
+                problems.setdefault(t.status, []).append(f"check {t.name}: {t.message}")
         record["tests"] = [asdict(t) for t in tests]
         record["score"] = round(sum(t.points for t in tests), 6)
         record["problems"] = problems

@@ -1,0 +1,57 @@
+"""The pieces of VPG and PPO that students write, passed to the trainers as plain functions.
+
+The trainers in :mod:`rlkit.onpolicy` are shared code; the math students implement in notebooks 02 and 03
+(advantages and returns, the policy-gradient loss, the clipped surrogate, the value loss) is handed to them
+by name. Left out, each comes from the instructor's reference (``rlkit.algos.pg_math``), which the student
+release does not contain: there a missing function is an error that says which one to pass.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["resolve_functions"]
+
+REFERENCE_MODULE = "rlkit.algos.pg_math"
+NOTEBOOK = {  # where a student writes each function
+    "advantages_and_returns": "02_policy_gradient / 03_ppo",
+    "policy_gradient_loss": "02_policy_gradient",
+    "clipped_surrogate_loss": "03_ppo",
+    "value_loss": "03_ppo",
+}
+REFERENCE_NAME = {"advantages_and_returns": "gae_targets"}
+
+
+def resolve_functions(trainer: str, **functions: Callable[..., Any] | None) -> dict[str, Callable[..., Any]]:
+    """Fill each ``None`` with the reference implementation; a clear TypeError where there is none."""
+    missing = [name for name, fn in functions.items() if fn is None]
+    if missing:
+        try:
+            reference = importlib.import_module(REFERENCE_MODULE)
+        except ModuleNotFoundError:
+            wanted = ", ".join(f"{name}=<your function from {NOTEBOOK.get(name, 'the notebook')}>" for name in missing)
+            raise TypeError(f"{trainer} needs the functions you write in the notebook; pass {wanted}") from None
+        functions.update({name: getattr(reference, REFERENCE_NAME.get(name, name)) for name in missing})
+    for name, fn in functions.items():
+        if not callable(fn):
+            raise TypeError(f"{trainer}: {name} must be a function, got {type(fn).__name__}")
+    return functions  # type: ignore[return-value]
+
+
+def checked_targets(out: Any, shape: tuple[int, ...], name: str = "advantages_and_returns") -> tuple[Any, Any]:
+    """``(advantages, returns)`` from a student's function as float32 arrays of ``shape``, or a clear error."""
+    import numpy as np
+
+    from rlkit.onpolicy.values import to_numpy
+
+    if not isinstance(out, tuple | list) or len(out) != 2:
+        raise TypeError(f"{name} must return the pair (advantages, returns), got {type(out).__name__}")
+    arrays = tuple(to_numpy(x, np.float32) for x in out)
+    for label, arr in zip(("advantages", "returns"), arrays):
+        if arr.shape != shape:
+            raise ValueError(f"{name}: {label} has shape {arr.shape}; expected {shape} (num_steps, num_envs)")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: {label} holds NaN or inf")
+    return arrays

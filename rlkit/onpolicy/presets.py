@@ -1,0 +1,48 @@
+"""Named hyperparameters per (algorithm, task): what the notebooks, reference curves and benchmarks train with.
+
+One table, so notebook 03, ``rlkit curves`` and ``rlkit bench ppo-vs-sb3`` cannot drift apart. Each entry
+records where its numbers come from; ``preset(algo, env_id, **overrides)`` returns a fresh config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from rlkit.onpolicy.ppo import PPOConfig
+from rlkit.onpolicy.vpg import VPGConfig
+
+__all__ = ["PRESETS", "preset"]
+
+# CleanRL ppo_continuous_action defaults for MuJoCo, with 8 envs x 256 steps and 256-sample minibatches
+# (the same 2048-step batch; fewer, larger Adam steps run ~3x faster on a CPU). See PPOConfig.
+_PPO_MUJOCO = PPOConfig()
+
+PRESETS: dict[tuple[str, str], Any] = {
+    # REINFORCE with a learned baseline: one policy step per 2,000-step batch; solves in 10k-40k steps.
+    ("vpg", "CartPole-v1"): VPGConfig(total_steps=200_000, eval_every=10_000, stop_at_return=500.0),
+    ("vpg", "InvertedPendulum-v5"): VPGConfig(total_steps=200_000, pi_lr=3e-3, eval_every=10_000,
+                                              stop_at_return=1000.0),
+    # PPO on the small tasks: the MuJoCo defaults learn CartPole and InvertedPendulum in 20k-60k steps.
+    ("ppo", "CartPole-v1"): replace(_PPO_MUJOCO, total_steps=200_000, eval_every=10_240, stop_at_return=500.0),
+    ("ppo", "InvertedPendulum-v5"): replace(_PPO_MUJOCO, total_steps=200_000, eval_every=10_240,
+                                            stop_at_return=1000.0),
+    ("ppo", "Pendulum-v1"): replace(_PPO_MUJOCO, total_steps=300_000, gamma=0.9, eval_every=20_480,
+                                    ent_coef=0.0, learning_rate=1e-3),
+    # The locomotion runs of the reference curves: 1M steps, evaluated every 50k. HalfCheetah: a smaller
+    # initial action noise (log_std -1; RL Zoo's tuned PPO uses -2) and RL Zoo's gamma 0.98 / lambda 0.92.
+    # With the CleanRL defaults (log_std 0, gamma 0.99) seed 0 plateaued near 800 (flipped gait).
+    ("ppo", "HalfCheetah-v5"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0,
+                                       gamma=0.98, gae_lambda=0.92),
+    # Hopper: log_std -1 as well, CleanRL's gamma 0.99 / lambda 0.95 (gamma 0.98 / lambda 0.92 plateaued near 700).
+    ("ppo", "Hopper-v5"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0),
+}
+
+
+def preset(algo: str, env_id: str, **overrides: Any) -> Any:
+    """A copy of the preset config for ``algo`` ('vpg' or 'ppo') on ``env_id``, with ``overrides`` applied."""
+    key = (algo.lower(), env_id)
+    if key not in PRESETS:
+        known = ", ".join(f"{a}/{e}" for a, e in sorted(PRESETS))
+        raise KeyError(f"no preset for {algo}/{env_id}; known: {known}. Build a VPGConfig or PPOConfig instead.")
+    return replace(PRESETS[key], **overrides)

@@ -1,0 +1,155 @@
+"""Grading 03_ppo end to end with the real grader: the solution gets full marks, the untouched student
+notebook gets 0 without crashing, and mutants (one bug each) land strictly in between.
+
+Two grading runs, 2.5 minutes of CPU together (3 minutes of wall time measured on 2 cores shared with other
+jobs): the ``grade`` budget for the solution, the student notebook and the mutant that hands in the
+notebook's buggy GAE unfixed (InvertedPendulum-v5 rarely truncates, so its training check passes like the
+solution's); the ``smoke`` budget for mutants whose bug could break training too, so that a failing training
+check does not spend the grade budget (in smoke every training check fails, 4k steps are far too few; only
+their unit checks count).
+"""
+
+import copy
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rlkit.course.notebook import dumps_notebook, grade_id, read_notebook
+from rlkit.grading.runner import GradeOptions, grade_all
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[1]
+ASSIGNMENT = "03_ppo"
+FULL = 20.0
+OPTIONS = dict(seed=5, jobs=2, cell_timeout_s=120, test_timeout_s=60, memory_mb=3000)
+TRAINING = "ppo_inverted_pendulum"
+SURROGATE_CHECKS = {"surrogate_loss", "approx_kl_and_clip_fraction", "surrogate_gradient"}
+VALUE_CHECKS = {"value_loss_unclipped", "value_loss_clipped"}
+GAE_CHECKS = {"time_limit_bootstrap", "gae_brute_force"}
+DIAGNOSES = {"q1", "q2", "q3", "q4"}
+UNIT_CHECKS = SURROGATE_CHECKS | VALUE_CHECKS | GAE_CHECKS | DIAGNOSES
+
+# name -> (answer cell, text in the solution, replacement): one bug a student could make
+MUTANTS = {
+    # the bug of exercise 3 left in: a time limit treated like a termination
+    "mutant_truncation": ("ex3_truncation_bug",
+                          "delta = rewards[t] + gamma * (1.0 - buffer.terminated[t]) * next_v - values[t]",
+                          "delta = rewards[t] + gamma * (1.0 - dones[t]) * next_values - values[t]"),
+    # the clip applied the wrong way round: max instead of min, an optimistic bound that rewards large steps
+    "mutant_clip_max": ("ex1_clipped_surrogate", "surrogate = torch.minimum(", "surrogate = torch.maximum("),
+    # the value clip's pessimism inverted: min of the two errors instead of max
+    "mutant_value_clip_min": ("ex2_value_loss", "torch.maximum(unclipped,", "torch.minimum(unclipped,"),
+}
+
+
+def _mutant(name: str):
+    gid, old, new = MUTANTS[name]
+    nb = copy.deepcopy(read_notebook(ROOT / "solutions" / f"{ASSIGNMENT}.ipynb"))
+    cell = next(c for c in nb.cells if grade_id(c) == gid)
+    assert old in cell.source, f"{name}: the solution no longer contains {old!r}"
+    cell.source = cell.source.replace(old, new, 1)
+    return nb
+
+
+def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
+    subs = tmp_path_factory.mktemp(f"subs-{budget}")
+    for name, nb_or_path in submissions.items():
+        if isinstance(nb_or_path, Path):
+            shutil.copy(nb_or_path, subs / f"{name}.ipynb")
+        else:
+            (subs / f"{name}.ipynb").write_text(dumps_notebook(nb_or_path), encoding="utf-8")
+    out = tmp_path_factory.mktemp(f"out-{budget}")
+    lines: list[str] = []
+    records = grade_all(ASSIGNMENT, subs, out, GradeOptions(budget=budget, **OPTIONS), log=lines.append)
+    return {"out": out, "records": {r["student"]: r for r in records}, "log": lines}
+
+
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory):
+    return _grade(tmp_path_factory, {"solution": ROOT / "solutions" / f"{ASSIGNMENT}.ipynb",
+                                     "untouched": ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb",
+                                     "mutant_truncation": _mutant("mutant_truncation")}, "grade")
+
+
+@pytest.fixture(scope="module")
+def graded_smoke(tmp_path_factory):
+    return _grade(tmp_path_factory, {name: _mutant(name) for name in ("mutant_clip_max", "mutant_value_clip_min")},
+                  "smoke")
+
+
+def _statuses(rec: dict) -> dict[str, str]:
+    return {t["name"]: t["status"] for t in rec["tests"]}
+
+
+def _why(rec: dict) -> list:
+    return [(t["name"], t["status"], t["message"][:200]) for t in rec["tests"]]
+
+
+def test_solution_gets_full_marks(graded):
+    rec = graded["records"]["solution"]
+    assert rec["status"] == "ok" and not rec["problems"], rec["problems"]
+    assert rec["score"] == rec["max_score"] == FULL, _why(rec)
+    assert set(_statuses(rec).values()) == {"passed"}
+    assert set(_statuses(rec)) == UNIT_CHECKS | {TRAINING}
+
+
+def test_training_check_reports_each_seed_against_the_reference(graded):
+    test = next(t for t in graded["records"]["solution"]["tests"] if t["name"] == TRAINING)
+    assert test["kind"] == "training"
+    details = test["details"]
+    assert sorted(details["per_seed_returns"]) == ["0", "1", "2"]
+    assert all(r >= 950 for r in details["per_seed_returns"].values()), details["per_seed_returns"]
+    assert set(details["curves"]) == {"0", "1", "2"}
+    for curve in details["curves"].values():
+        assert len(curve["x"]) == len(curve["y"]) >= 2 and curve["x"][0] == 0 and curve["y"][-1] >= 1000
+    assert details["reference"] == "curves/ppo_InvertedPendulum-v5.csv" and details["threshold"] == 950
+    page = (graded["out"] / "solution" / "feedback.html").read_text()
+    assert "20 / 20" in page and "data:image/png;base64," in page
+
+
+def test_untouched_student_notebook_scores_zero_without_crashing(graded):
+    rec = graded["records"]["untouched"]
+    assert rec["status"] == "ok" and rec["score"] == 0, (rec["status"], rec["problems"])
+    statuses = _statuses(rec)
+    assert {statuses[n] for n in UNIT_CHECKS - DIAGNOSES} == {"not_implemented"}, _why(rec)
+    assert statuses[TRAINING] in ("not_implemented", "failed"), _why(rec)
+
+
+def test_truncation_mutant_loses_exactly_the_gae_points(graded):
+    rec = graded["records"]["mutant_truncation"]
+    assert rec["status"] == "ok", rec["problems"]
+    statuses = _statuses(rec)
+    assert {n for n, s in statuses.items() if s != "passed"} == GAE_CHECKS, _why(rec)
+    assert rec["score"] == FULL - 4
+    msg = next(t["message"] for t in rec["tests"] if t["name"] == "time_limit_bootstrap")
+    assert "treated as a termination" in msg  # the feedback names the bug
+
+
+def test_clip_mutant_fails_the_surrogate_loss_and_gradient(graded_smoke):
+    rec = graded_smoke["records"]["mutant_clip_max"]
+    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, _why(rec)
+    statuses = _statuses(rec)
+    assert statuses["surrogate_loss"] == statuses["surrogate_gradient"] == "failed", _why(rec)
+    assert all(statuses[n] == "passed" for n in UNIT_CHECKS - {"surrogate_loss", "surrogate_gradient"}), _why(rec)
+    assert statuses[TRAINING] == "failed"  # the smoke budget trains too briefly for anyone
+    assert rec["score"] == FULL - 4 - 5
+
+
+def test_value_clip_mutant_fails_only_the_clipped_value_loss(graded_smoke):
+    rec = graded_smoke["records"]["mutant_value_clip_min"]
+    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, _why(rec)
+    failing = {n for n, s in _statuses(rec).items() if s != "passed"}
+    assert failing == {"value_loss_clipped", TRAINING}, _why(rec)
+    assert rec["score"] == FULL - 1 - 5
+
+
+def test_grades_csv_lists_every_submission(graded, graded_smoke):
+    for run in (graded, graded_smoke):
+        rows = (run["out"] / "grades.csv").read_text().splitlines()
+        assert rows[0] == "student,assignment,score,max_score,status,problems,seconds"
+        assert sorted(r.split(",")[0] for r in rows[1:]) == sorted(run["records"])
+        for student in run["records"]:
+            assert json.loads((run["out"] / student / "results.json").read_text())["max_score"] == FULL
