@@ -173,3 +173,79 @@ def answers_check(variable: str, key: str, correct: Any, explain: str = "") -> M
         return [probe], verify
 
     return make
+
+
+def seeds_training_check(
+    probe_code: str,
+    inputs: Callable[[Budget, int], dict[str, Any]],
+    to_policy: Callable[[Any], tuple[Callable[[np.ndarray], Any], dict[str, list[float]] | None]],
+    env_id: str,
+    threshold: float,
+    reference: str,
+    seeds: Callable[[Budget], Sequence[int]],
+    n_eval: int = 10,
+    condition: str = "",
+    **details: Any,
+) -> Make:
+    """A training check: train on several seeds in the student's kernel, evaluate each policy here.
+
+    One probe per seed runs ``probe_code`` with ``inputs(budget, seed)``; ``to_policy(value)`` turns what it
+    returned into ``(policy, curve)`` (``curve`` a dict with ``x`` and ``y``, or None) and raises
+    ValueError/TypeError/KeyError with the reason when it cannot. Each policy is evaluated on ``n_eval``
+    episodes with seeds from the grader's generator, so the verdict never depends on the student's numbers;
+    full marks when two thirds of the seeds (rounded up) reach ``threshold``, partial credit below.
+    """
+    from rlkit.evaluation import evaluate
+
+    def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Verify]:
+        seed_list = [int(s) for s in seeds(budget)]
+        probes = [Probe(probe_code, inputs(budget, s), label=f"seed {s}") for s in seed_list]
+        eval_seeds = [int(s) for s in rng.integers(10**6, 10**7, size=n_eval)]
+        required = max(1, -(-2 * len(seed_list) // 3))  # ceil(2n / 3)
+
+        def verify(results: list[ProbeResult]) -> Outcome:
+            per_seed: dict[str, float] = {}
+            curves: dict[str, dict[str, list[float]]] = {}
+            notes = []
+            for seed, res in zip(seed_list, results):
+                per_seed[str(seed)] = float("nan")
+                if not res.ok:
+                    notes.append(f"seed {seed}: {res.error_line}")
+                    continue
+                try:
+                    policy, curve = to_policy(res.value)
+                    result = evaluate(policy, env_id, n_episodes=len(eval_seeds), seeds=eval_seeds)
+                except (ValueError, TypeError, KeyError, IndexError, RuntimeError) as exc:
+                    notes.append(f"seed {seed}: the policy could not be evaluated ({exc})")
+                    continue
+                per_seed[str(seed)] = float(result.mean)
+                if curve is not None:
+                    curves[str(seed)] = curve
+            passing = sum(1 for r in per_seed.values() if r >= threshold)
+            msg = (f"{passing}/{len(seed_list)} seeds reach mean eval return >= {threshold:g} over "
+                   f"{len(eval_seeds)} grader episodes{condition} (need {required}): "
+                   + ", ".join(f"seed {s}: {r:.1f}" for s, r in per_seed.items()))
+            if notes:
+                msg += ". " + "; ".join(notes)
+            return Outcome(min(1.0, passing / required), msg,
+                           {"per_seed_returns": per_seed, "curves": curves, "reference": reference,
+                            "threshold": threshold, "x_label": "env steps", "y_label": "eval return", **details})
+
+        return probes, verify
+
+    return make
+
+
+def exported_policy(value: Any, producer: str = "the training function") -> tuple[Any, dict[str, list[float]] | None]:
+    """``(policy, curve)`` from an :func:`rlkit.onpolicy.export.export_policy` dict that crossed from a kernel."""
+    from rlkit.onpolicy.export import policy_from_export
+
+    if not isinstance(value, dict) or is_opaque(value):
+        raise TypeError(f"{producer} must return the trainer's result .export() (a dict), got {describe(value, 60)}")
+    policy = policy_from_export(value)
+    history = value.get("history") if isinstance(value.get("history"), dict) else {}
+    x, y = as_array(history.get("env_steps", [])), as_array(history.get("eval_return", []))
+    curve = None
+    if x is not None and y is not None and x.ndim == 1 and x.shape == y.shape and len(x):
+        curve = {"x": x.tolist(), "y": y.tolist()}
+    return policy, curve

@@ -15,8 +15,17 @@ import numpy as np
 import torch
 
 from rlkit.budget import Budget
-from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, answers_check, as_array, compare_calls
-from rlkit.evaluation import evaluate
+from rlkit.course.exercise import (
+    Check,
+    Outcome,
+    Probe,
+    ProbeResult,
+    Suite,
+    answers_check,
+    as_array,
+    compare_calls,
+    seeds_training_check,
+)
 
 # ---------------------------------------------------------------- ex1: the agent-environment loop
 
@@ -254,41 +263,22 @@ def linear_policy(theta: np.ndarray) -> Any:
     return lambda obs: int(np.dot(theta, obs) > 0)
 
 
-def _make_random_search(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
-    seeds = [int(s) for s in budget.rs_seeds]
-    probes = [Probe("random_search('CartPole-v1', iterations=inputs['iterations'], seed=inputs['seed'])",
-                    {"iterations": int(budget.rs_iterations), "seed": s}, label=f"seed {s}") for s in seeds]
-    eval_seeds = [int(s) for s in rng.integers(10**6, 10**7, size=10)]
-    required = max(1, math.ceil(2 * len(seeds) / 3))
+def _random_search_policy(value: Any) -> tuple[Any, dict[str, list[float]] | None]:
+    """(linear policy, curve) from random_search's (theta, curve) return value."""
+    theta = as_array(value[0]) if isinstance(value, list) and len(value) == 2 else None
+    if theta is None or theta.shape != (4,) or not np.all(np.isfinite(theta)):
+        raise ValueError("random_search must return (theta of shape (4,), curve)")
+    curve = as_array(value[1])
+    if curve is not None and curve.ndim == 2 and curve.shape[1] == 2:
+        return linear_policy(theta), {"x": curve[:, 0].tolist(), "y": curve[:, 1].tolist()}
+    return linear_policy(theta), None
 
-    def verify(results: list[ProbeResult]) -> Outcome:
-        per_seed: dict[str, float] = {}
-        curves: dict[str, dict[str, list[float]]] = {}
-        notes = []
-        for seed, res in zip(seeds, results):
-            value = res.value if res.ok else None
-            theta = as_array(value[0]) if isinstance(value, list) and len(value) == 2 else None
-            if theta is None or theta.shape != (4,) or not np.all(np.isfinite(theta)):
-                per_seed[str(seed)] = float("nan")
-                notes.append(f"seed {seed}: " + (res.error_line if not res.ok else
-                                                 "random_search must return (theta of shape (4,), curve)"))
-                continue
-            result = evaluate(linear_policy(theta), "CartPole-v1", n_episodes=len(eval_seeds), seeds=eval_seeds)
-            per_seed[str(seed)] = float(result.mean)
-            curve = as_array(value[1])
-            if curve is not None and curve.ndim == 2 and curve.shape[1] == 2:
-                curves[str(seed)] = {"x": curve[:, 0].tolist(), "y": curve[:, 1].tolist()}
-        passing = sum(1 for r in per_seed.values() if r >= RS_THRESHOLD)
-        score = min(1.0, passing / required)
-        msg = (f"{passing}/{len(seeds)} seeds reach mean eval return >= {RS_THRESHOLD:.0f} over {len(eval_seeds)} "
-               f"grader episodes (need {required}): " + ", ".join(f"seed {s}: {r:.1f}" for s, r in per_seed.items()))
-        if notes:
-            msg += ". " + "; ".join(notes)
-        return Outcome(score, msg, {"per_seed_returns": per_seed, "curves": curves, "reference": REFERENCE_CURVE,
-                                    "threshold": RS_THRESHOLD, "x_label": "env steps", "y_label": "episode return",
-                                    "x_log": True})
 
-    return probes, verify
+_make_random_search = seeds_training_check(
+    "random_search('CartPole-v1', iterations=inputs['iterations'], seed=inputs['seed'])",
+    lambda budget, seed: {"iterations": int(budget.rs_iterations), "seed": seed}, _random_search_policy,
+    "CartPole-v1", RS_THRESHOLD, REFERENCE_CURVE, seeds=lambda budget: budget.rs_seeds,
+    y_label="episode return", x_log=True)
 
 
 # ---------------------------------------------------------------- the suite

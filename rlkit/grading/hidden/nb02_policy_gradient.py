@@ -14,9 +14,17 @@ from typing import Any
 import numpy as np
 
 from rlkit.budget import Budget
-from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, as_array, describe
-from rlkit.course.serialize import is_opaque
-from rlkit.evaluation import evaluate
+from rlkit.course.exercise import (
+    Check,
+    Outcome,
+    Probe,
+    ProbeResult,
+    Suite,
+    as_array,
+    describe,
+    exported_policy,
+    seeds_training_check,
+)
 
 # ---------------------------------------------------------------- random rollouts
 
@@ -398,51 +406,10 @@ THRESHOLD = 475.0
 TRAIN_PROBE = "train_reinforce('CartPole-v1', inputs['steps'], seed=inputs['seed'], progress=False).export()"
 
 
-def _make_training(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
-    from rlkit.onpolicy.export import policy_from_export
-
-    seeds = [int(s) for s in budget.train_seeds]
-    probes = [Probe(TRAIN_PROBE, {"steps": int(budget.train_steps), "seed": s}, label=f"seed {s}") for s in seeds]
-    eval_seeds = [int(s) for s in rng.integers(10**6, 10**7, size=10)]
-    required = max(1, math.ceil(2 * len(seeds) / 3))
-
-    def verify(results: list[ProbeResult]) -> Outcome:
-        per_seed: dict[str, float] = {}
-        curves: dict[str, dict[str, list[float]]] = {}
-        notes = []
-        for seed, res in zip(seeds, results):
-            export = res.value if res.ok else None
-            if not res.ok:
-                per_seed[str(seed)] = float("nan")
-                notes.append(f"seed {seed}: {res.error_line}")
-                continue
-            if not isinstance(export, dict) or is_opaque(export):
-                per_seed[str(seed)] = float("nan")
-                notes.append(f"seed {seed}: train_reinforce must return train_vpg's result (with .export())")
-                continue
-            try:
-                policy = policy_from_export(export)
-                result = evaluate(policy, "CartPole-v1", n_episodes=len(eval_seeds), seeds=eval_seeds)
-            except Exception as exc:  # weights that do not fit their spec, or a policy for another env
-                per_seed[str(seed)] = float("nan")
-                notes.append(f"seed {seed}: the exported policy could not be evaluated ({type(exc).__name__}: {exc})")
-                continue
-            per_seed[str(seed)] = float(result.mean)
-            history = export.get("history") if isinstance(export.get("history"), dict) else {}
-            x, y = as_array(history.get("env_steps", [])), as_array(history.get("eval_return", []))
-            if x is not None and y is not None and x.ndim == 1 and x.shape == y.shape and len(x):
-                curves[str(seed)] = {"x": x.tolist(), "y": y.tolist()}
-        passing = sum(1 for r in per_seed.values() if r >= THRESHOLD)
-        score = min(1.0, passing / required)
-        msg = (f"{passing}/{len(seeds)} seeds reach mean eval return >= {THRESHOLD:.0f} over {len(eval_seeds)} "
-               f"grader episodes after at most {int(budget.train_steps):,} env steps (need {required}): "
-               + ", ".join(f"seed {s}: {r:.1f}" for s, r in per_seed.items()))
-        if notes:
-            msg += ". " + "; ".join(notes)
-        return Outcome(score, msg, {"per_seed_returns": per_seed, "curves": curves, "reference": REFERENCE_CURVE,
-                                    "threshold": THRESHOLD, "x_label": "env steps", "y_label": "eval return"})
-
-    return probes, verify
+_make_training = seeds_training_check(
+    TRAIN_PROBE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
+    lambda value: exported_policy(value, "train_reinforce"), "CartPole-v1", THRESHOLD, REFERENCE_CURVE,
+    seeds=lambda budget: budget.train_seeds, condition=" after the grade budget's env steps")
 
 
 # ---------------------------------------------------------------- the suite

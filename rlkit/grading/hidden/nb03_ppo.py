@@ -15,9 +15,18 @@ import numpy as np
 import torch
 
 from rlkit.budget import Budget
-from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, answers_check, as_array
+from rlkit.course.exercise import (
+    Check,
+    Outcome,
+    Probe,
+    ProbeResult,
+    Suite,
+    answers_check,
+    as_array,
+    exported_policy,
+    seeds_training_check,
+)
 from rlkit.course.public.nb03_ppo import HELPERS, TRAIN_PROBE, gae_probe, tensor_note
-from rlkit.evaluation import evaluate
 
 # ---------------------------------------------------------------- ex1: the clipped surrogate
 
@@ -302,48 +311,10 @@ REFERENCE_CURVE = "curves/ppo_InvertedPendulum-v5.csv"
 THRESHOLD = 950.0
 
 
-def _make_training(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
-    from rlkit.onpolicy.export import policy_from_export
-
-    seeds = [int(s) for s in budget.train_seeds]
-    probes = [Probe(TRAIN_PROBE, {"steps": int(budget.train_steps), "seed": s}, label=f"seed {s}") for s in seeds]
-    eval_seeds = [int(s) for s in rng.integers(10**6, 10**7, size=10)]
-    required = max(1, math.ceil(2 * len(seeds) / 3))
-
-    def verify(results: list[ProbeResult]) -> Outcome:
-        per_seed: dict[str, float] = {}
-        curves: dict[str, dict[str, list[float]]] = {}
-        notes = []
-        for seed, res in zip(seeds, results):
-            value = res.value if res.ok else None
-            try:
-                if not isinstance(value, dict):
-                    raise ValueError(res.error_line if not res.ok else "run_ppo must return train_ppo's result")
-                policy = policy_from_export(value)
-            except (ValueError, KeyError, TypeError) as exc:
-                per_seed[str(seed)] = float("nan")
-                notes.append(f"seed {seed}: {exc}")
-                continue
-            try:
-                result = evaluate(policy, "InvertedPendulum-v5", n_episodes=len(eval_seeds), seeds=eval_seeds)
-                per_seed[str(seed)] = float(result.mean)
-            except Exception as exc:  # weights that evaluate to NaN actions, say
-                per_seed[str(seed)] = float("nan")
-                notes.append(f"seed {seed}: the policy could not be evaluated ({type(exc).__name__}: {exc})")
-            history = value.get("history") or {}
-            xs, ys = as_array(history.get("env_steps")), as_array(history.get("eval_return"))
-            if xs is not None and ys is not None and xs.ndim == 1 and xs.shape == ys.shape:
-                curves[str(seed)] = {"x": xs.tolist(), "y": ys.tolist()}
-        passing = sum(1 for r in per_seed.values() if r >= THRESHOLD)
-        score = min(1.0, passing / required)
-        msg = (f"{passing}/{len(seeds)} seeds reach mean eval return >= {THRESHOLD:.0f} over {len(eval_seeds)} "
-               f"grader episodes (need {required}): " + ", ".join(f"seed {s}: {r:.1f}" for s, r in per_seed.items()))
-        if notes:
-            msg += ". " + "; ".join(notes)
-        return Outcome(score, msg, {"per_seed_returns": per_seed, "curves": curves, "reference": REFERENCE_CURVE,
-                                    "threshold": THRESHOLD, "x_label": "env steps", "y_label": "eval return"})
-
-    return probes, verify
+_make_training = seeds_training_check(
+    TRAIN_PROBE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
+    lambda value: exported_policy(value, "run_ppo"), "InvertedPendulum-v5", THRESHOLD, REFERENCE_CURVE,
+    seeds=lambda budget: budget.train_seeds)
 
 
 # ---------------------------------------------------------------- ex5: reading the diagnostics
