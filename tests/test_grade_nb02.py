@@ -7,19 +7,14 @@ the ``smoke`` budget for mutants whose bug would also break training, so that th
 does not spend the whole grade budget (in smoke every training check fails; only their unit checks count).
 """
 
-import copy
 import json
-import shutil
-from pathlib import Path
 
 import pytest
-
-from rlkit.course.notebook import dumps_notebook, grade_id, read_notebook
-from rlkit.grading.runner import GradeOptions, grade_all
+from grading_support import ROOT, grade, mutant, why
+from grading_support import statuses as check_statuses
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "02_policy_gradient"
 FULL = 20.0
 OPTIONS = dict(seed=11, jobs=2, cell_timeout_s=120, test_timeout_s=60, memory_mb=3000)
@@ -45,25 +40,11 @@ MUTANTS = {
 
 
 def _mutant(name: str):
-    gid, old, new = MUTANTS[name]
-    nb = copy.deepcopy(read_notebook(ROOT / "solutions" / f"{ASSIGNMENT}.ipynb"))
-    cell = next(c for c in nb.cells if grade_id(c) == gid)
-    assert old in cell.source, f"{name}: the solution no longer contains {old!r}"
-    cell.source = cell.source.replace(old, new, 1)
-    return nb
+    return mutant(ASSIGNMENT, MUTANTS, name)
 
 
 def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
-    subs = tmp_path_factory.mktemp(f"subs-{budget}")
-    for name, nb_or_path in submissions.items():
-        if isinstance(nb_or_path, Path):
-            shutil.copy(nb_or_path, subs / f"{name}.ipynb")
-        else:
-            (subs / f"{name}.ipynb").write_text(dumps_notebook(nb_or_path), encoding="utf-8")
-    out = tmp_path_factory.mktemp(f"out-{budget}")
-    lines: list[str] = []
-    records = grade_all(ASSIGNMENT, subs, out, GradeOptions(budget=budget, **OPTIONS), log=lines.append)
-    return {"out": out, "records": {r["student"]: r for r in records}, "log": lines}
+    return grade(tmp_path_factory, ASSIGNMENT, submissions, budget, OPTIONS)
 
 
 @pytest.fixture(scope="module")
@@ -79,20 +60,12 @@ def graded_smoke(tmp_path_factory):
                   "smoke")
 
 
-def _statuses(rec: dict) -> dict[str, str]:
-    return {t["name"]: t["status"] for t in rec["tests"]}
-
-
-def _why(rec: dict) -> list:
-    return [(t["name"], t["status"], t["message"][:200]) for t in rec["tests"]]
-
-
 def test_solution_gets_full_marks(graded):
     rec = graded["records"]["solution"]
     assert rec["status"] == "ok" and not rec["problems"], rec["problems"]
-    assert rec["score"] == rec["max_score"] == FULL, _why(rec)
-    assert set(_statuses(rec).values()) == {"passed"}
-    assert set(_statuses(rec)) == UNIT_CHECKS | {"reinforce_cartpole"}
+    assert rec["score"] == rec["max_score"] == FULL, why(rec)
+    assert set(check_statuses(rec).values()) == {"passed"}
+    assert set(check_statuses(rec)) == UNIT_CHECKS | {"reinforce_cartpole"}
 
 
 def test_training_check_reports_each_seed_against_the_reference(graded):
@@ -112,15 +85,15 @@ def test_training_check_reports_each_seed_against_the_reference(graded):
 def test_untouched_student_notebook_scores_zero_without_crashing(graded):
     rec = graded["records"]["untouched"]
     assert rec["status"] == "ok" and rec["score"] == 0, (rec["status"], rec["problems"])
-    assert set(_statuses(rec).values()) == {"not_implemented"}, _why(rec)
+    assert set(check_statuses(rec).values()) == {"not_implemented"}, why(rec)
 
 
 def test_gae_mutant_loses_exactly_the_gae_points(graded):
     rec = graded["records"]["mutant_gae_truncation"]
     assert rec["status"] == "ok"
     assert 0 < rec["score"] < FULL
-    statuses = _statuses(rec)
-    assert {n for n, s in statuses.items() if s != "passed"} == GAE_CHECKS, _why(rec)
+    statuses = check_statuses(rec)
+    assert {n for n, s in statuses.items() if s != "passed"} == GAE_CHECKS, why(rec)
     assert rec["score"] == FULL - 5
     msg = next(t["message"] for t in rec["tests"] if t["name"] == "gae_advantages")
     assert "time-limit step" in msg  # the feedback points at the kind of step that is wrong
@@ -128,10 +101,10 @@ def test_gae_mutant_loses_exactly_the_gae_points(graded):
 
 def test_sign_mutant_fails_the_loss_checks_only(graded_smoke):
     rec = graded_smoke["records"]["mutant_pg_sign"]
-    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, _why(rec)
-    statuses = _statuses(rec)
-    assert all(statuses[n] == "failed" for n in PG_CHECKS), _why(rec)
-    assert all(statuses[n] == "passed" for n in UNIT_CHECKS - PG_CHECKS), _why(rec)
+    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, why(rec)
+    statuses = check_statuses(rec)
+    assert all(statuses[n] == "failed" for n in PG_CHECKS), why(rec)
+    assert all(statuses[n] == "passed" for n in UNIT_CHECKS - PG_CHECKS), why(rec)
     assert statuses["reinforce_cartpole"] == "failed"  # the smoke budget trains too briefly for anyone
     assert rec["score"] == FULL - 3 - 6
     msg = next(t["message"] for t in rec["tests"] if t["name"] == "pg_loss_categorical")
@@ -140,10 +113,10 @@ def test_sign_mutant_fails_the_loss_checks_only(graded_smoke):
 
 def test_off_by_one_mutant_fails_reward_to_go_and_what_uses_it(graded_smoke):
     rec = graded_smoke["records"]["mutant_rtg_off_by_one"]
-    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, _why(rec)
-    statuses = _statuses(rec)
+    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, why(rec)
+    statuses = check_statuses(rec)
     failing = {n for n, s in statuses.items() if s != "passed"}
-    assert failing == {"reward_to_go", "reinforce_targets", "reinforce_cartpole"}, _why(rec)
+    assert failing == {"reward_to_go", "reinforce_targets", "reinforce_cartpole"}, why(rec)
     assert rec["score"] == FULL - 4 - 2 - 6
 
 

@@ -9,19 +9,14 @@ check does not spend the grade budget (in smoke every training check fails, 4k s
 their unit checks count).
 """
 
-import copy
 import json
-import shutil
-from pathlib import Path
 
 import pytest
-
-from rlkit.course.notebook import dumps_notebook, grade_id, read_notebook
-from rlkit.grading.runner import GradeOptions, grade_all
+from grading_support import ROOT, grade, mutant, why
+from grading_support import statuses as check_statuses
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "03_ppo"
 FULL = 20.0
 OPTIONS = dict(seed=5, jobs=2, cell_timeout_s=120, test_timeout_s=60, memory_mb=3000)
@@ -46,25 +41,11 @@ MUTANTS = {
 
 
 def _mutant(name: str):
-    gid, old, new = MUTANTS[name]
-    nb = copy.deepcopy(read_notebook(ROOT / "solutions" / f"{ASSIGNMENT}.ipynb"))
-    cell = next(c for c in nb.cells if grade_id(c) == gid)
-    assert old in cell.source, f"{name}: the solution no longer contains {old!r}"
-    cell.source = cell.source.replace(old, new, 1)
-    return nb
+    return mutant(ASSIGNMENT, MUTANTS, name)
 
 
 def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
-    subs = tmp_path_factory.mktemp(f"subs-{budget}")
-    for name, nb_or_path in submissions.items():
-        if isinstance(nb_or_path, Path):
-            shutil.copy(nb_or_path, subs / f"{name}.ipynb")
-        else:
-            (subs / f"{name}.ipynb").write_text(dumps_notebook(nb_or_path), encoding="utf-8")
-    out = tmp_path_factory.mktemp(f"out-{budget}")
-    lines: list[str] = []
-    records = grade_all(ASSIGNMENT, subs, out, GradeOptions(budget=budget, **OPTIONS), log=lines.append)
-    return {"out": out, "records": {r["student"]: r for r in records}, "log": lines}
+    return grade(tmp_path_factory, ASSIGNMENT, submissions, budget, OPTIONS)
 
 
 @pytest.fixture(scope="module")
@@ -80,20 +61,12 @@ def graded_smoke(tmp_path_factory):
                   "smoke")
 
 
-def _statuses(rec: dict) -> dict[str, str]:
-    return {t["name"]: t["status"] for t in rec["tests"]}
-
-
-def _why(rec: dict) -> list:
-    return [(t["name"], t["status"], t["message"][:200]) for t in rec["tests"]]
-
-
 def test_solution_gets_full_marks(graded):
     rec = graded["records"]["solution"]
     assert rec["status"] == "ok" and not rec["problems"], rec["problems"]
-    assert rec["score"] == rec["max_score"] == FULL, _why(rec)
-    assert set(_statuses(rec).values()) == {"passed"}
-    assert set(_statuses(rec)) == UNIT_CHECKS | {TRAINING}
+    assert rec["score"] == rec["max_score"] == FULL, why(rec)
+    assert set(check_statuses(rec).values()) == {"passed"}
+    assert set(check_statuses(rec)) == UNIT_CHECKS | {TRAINING}
 
 
 def test_training_check_reports_each_seed_against_the_reference(graded):
@@ -113,16 +86,16 @@ def test_training_check_reports_each_seed_against_the_reference(graded):
 def test_untouched_student_notebook_scores_zero_without_crashing(graded):
     rec = graded["records"]["untouched"]
     assert rec["status"] == "ok" and rec["score"] == 0, (rec["status"], rec["problems"])
-    statuses = _statuses(rec)
-    assert {statuses[n] for n in UNIT_CHECKS - DIAGNOSES} == {"not_implemented"}, _why(rec)
-    assert statuses[TRAINING] in ("not_implemented", "failed"), _why(rec)
+    statuses = check_statuses(rec)
+    assert {statuses[n] for n in UNIT_CHECKS - DIAGNOSES} == {"not_implemented"}, why(rec)
+    assert statuses[TRAINING] in ("not_implemented", "failed"), why(rec)
 
 
 def test_truncation_mutant_loses_exactly_the_gae_points(graded):
     rec = graded["records"]["mutant_truncation"]
     assert rec["status"] == "ok", rec["problems"]
-    statuses = _statuses(rec)
-    assert {n for n, s in statuses.items() if s != "passed"} == GAE_CHECKS, _why(rec)
+    statuses = check_statuses(rec)
+    assert {n for n, s in statuses.items() if s != "passed"} == GAE_CHECKS, why(rec)
     assert rec["score"] == FULL - 4
     msg = next(t["message"] for t in rec["tests"] if t["name"] == "time_limit_bootstrap")
     assert "treated as a termination" in msg  # the feedback names the bug
@@ -130,19 +103,19 @@ def test_truncation_mutant_loses_exactly_the_gae_points(graded):
 
 def test_clip_mutant_fails_the_surrogate_loss_and_gradient(graded_smoke):
     rec = graded_smoke["records"]["mutant_clip_max"]
-    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, _why(rec)
-    statuses = _statuses(rec)
-    assert statuses["surrogate_loss"] == statuses["surrogate_gradient"] == "failed", _why(rec)
-    assert all(statuses[n] == "passed" for n in UNIT_CHECKS - {"surrogate_loss", "surrogate_gradient"}), _why(rec)
+    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, why(rec)
+    statuses = check_statuses(rec)
+    assert statuses["surrogate_loss"] == statuses["surrogate_gradient"] == "failed", why(rec)
+    assert all(statuses[n] == "passed" for n in UNIT_CHECKS - {"surrogate_loss", "surrogate_gradient"}), why(rec)
     assert statuses[TRAINING] == "failed"  # the smoke budget trains too briefly for anyone
     assert rec["score"] == FULL - 4 - 5
 
 
 def test_value_clip_mutant_fails_only_the_clipped_value_loss(graded_smoke):
     rec = graded_smoke["records"]["mutant_value_clip_min"]
-    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, _why(rec)
-    failing = {n for n, s in _statuses(rec).items() if s != "passed"}
-    assert failing == {"value_loss_clipped", TRAINING}, _why(rec)
+    assert rec["status"] == "ok" and 0 < rec["score"] < FULL, why(rec)
+    failing = {n for n, s in check_statuses(rec).items() if s != "passed"}
+    assert failing == {"value_loss_clipped", TRAINING}, why(rec)
     assert rec["score"] == FULL - 1 - 5
 
 
