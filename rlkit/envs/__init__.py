@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from rlkit.envs import registration  # noqa: F401  (registers rlkit/Hammer-v0 and friends; imports no MuJoCo)
 from rlkit.envs.factory import make_env
 from rlkit.envs.vector import make_vec_env
 
