@@ -1,6 +1,7 @@
 """Benchmarks: throughput measured as ratios within one process, so a noisy machine still gives a fair answer.
 
-``rlkit bench go2`` prints the batched Go2 env's steps/s with 256 robots under random actions.
+``rlkit bench go2`` prints the batched Go2 env's steps/s with 256 robots under random actions;
+``rlkit bench go2-ppo`` the PPO training rate on it against the raw rate, with the time split.
 
 ``rlkit bench ppo-vs-sb3`` trains rlkit PPO and Stable-Baselines3 PPO with matched settings (the notebook 03
 configuration: envs, rollout length, minibatch, epochs, network sizes, observation and reward
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BenchRow", "go2_throughput", "ppo_vs_sb3", "raw_env_rate"]
+__all__ = ["BenchRow", "go2_throughput", "go2_training", "ppo_vs_sb3", "raw_env_rate"]
 
 
 @dataclass
@@ -135,3 +136,39 @@ def go2_throughput(**kwargs: Any) -> dict[str, Any]:
     from rlkit.envs.go2_bench import go2_throughput as run
 
     return run(**kwargs)
+
+
+def go2_training(steps: int = 307_200, rounds: int = 2, commands: str = "forward", seed: int = 0,
+                 log: Callable[[str], None] = print) -> dict[str, Any]:
+    """PPO training steps/s on the Go2 (``rlkit.locomotion.GO2_PPO``: 256 robots) against the same env's raw
+    rate under random actions, alternating in one process; prints medians, the fraction of the raw rate that
+    training reaches, and where training time goes."""
+    from rlkit.envs.go2 import Go2VecEnv, go2_config
+    from rlkit.locomotion import GO2_PPO, train_go2
+
+    cfg = replace(GO2_PPO, total_steps=steps, eval_every=None, seed=seed)
+    env_cfg = go2_config("legged_gym", commands)
+    train_rates, raw_rates, timings = [], [], []
+    for _ in range(rounds):
+        result, _ = train_go2(commands, config=cfg, progress=False)
+        train_rates.append(result.steps_per_s)
+        timings.append(result.timings)
+        env = Go2VecEnv(cfg.num_envs, env_cfg, seed=seed)
+        env.reset(seed=seed)
+        actions = np.random.default_rng(seed).uniform(-1, 1, (16, cfg.num_envs, 12))
+        calls = max(steps // cfg.num_envs // 4, 1)
+        start = time.perf_counter()
+        for t in range(calls):
+            env.step(actions[t % 16])
+        raw_rates.append(calls * cfg.num_envs / (time.perf_counter() - start))
+        env.close()
+    train, raw = statistics.median(train_rates), statistics.median(raw_rates)
+    split = {k: statistics.median(t[k] for t in timings) for k in ("env", "policy", "update")}
+    total = sum(split.values())
+    log(f"Go2 PPO training ({cfg.num_envs} robots x {cfg.num_steps} steps, {cfg.update_epochs} epochs x "
+        f"{cfg.num_minibatches} minibatches, {list(cfg.hidden)} {cfg.activation}), {steps:,} steps x {rounds} rounds")
+    log(f"  training      {train:10,.0f} env steps/s  ({train / raw:.0%} of the raw env rate)")
+    log(f"  raw env       {raw:10,.0f} env steps/s  (random actions, same env)")
+    log("  training time: " + ", ".join(f"{k} {v / total:.0%}" for k, v in split.items()))
+    return {"train_steps_per_s": train, "raw_steps_per_s": raw, "rates": train_rates, "raw_rates": raw_rates,
+            "time_split": {k: v / total for k, v in split.items()}}

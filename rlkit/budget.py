@@ -57,6 +57,31 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2),
                  "diagnostic_steps": 150_000, "cheetah_steps": 1_000_000, "eval_episodes": 10, "minutes": 15},
     },
+    "08_reward_design_hammer": {
+        # train_*: the graded PPO check on the student's terms and weights (rlkit/Hammer-v0 preset; success is
+        # measured by the grader); demo_*: the notebook's good-vs-bad runs (none while grading: the grader
+        # trains train_seeds itself); eval_every: their evaluations; video_steps: the trained episode's video
+        "smoke": {"train_steps": 4_096, "train_seeds": (0,), "demo_steps": 4_096, "demo_seeds": (0,),
+                  "eval_every": 2_048, "video_steps": 10, "minutes": 1},
+        "grade": {"train_steps": 300_000, "train_seeds": (0, 1, 2), "demo_steps": 2_048, "demo_seeds": (),
+                  "eval_every": 2_048, "video_steps": 10, "minutes": 6},
+        "full": {"train_steps": 300_000, "train_seeds": (0, 1, 2), "demo_steps": 1_000_000, "demo_seeds": (0,),
+                 "eval_every": 50_000, "video_steps": 100, "minutes": 15},
+    },
+    "09_go2_lab": {
+        # train_*: the graded forward-walking check (the grader trains train_seeds with the student's
+        # observation, terms and weights, then scores 12 robots itself); forward_steps: the notebook's own
+        # forward run on the dashboard (none while grading); eval_seconds: the notebook's evaluations of the
+        # pretrained joystick policy and of that run; video_seconds: per command of the video; lessons and
+        # lesson_steps: the reward-hacking runs the notebook redoes (the reference results come from data/)
+        "smoke": {"train_steps": 12_288, "train_seeds": (0,), "forward_steps": 12_288, "eval_seconds": 1.5,
+                  "video_seconds": 0.2, "lessons": ("no_air_time",), "lesson_steps": 12_288, "minutes": 2},
+        "grade": {"train_steps": 1_500_000, "train_seeds": (0, 1), "forward_steps": 0, "eval_seconds": 2.0,
+                  "video_seconds": 0.2, "lessons": (), "lesson_steps": 0, "minutes": 6},
+        "full": {"train_steps": 1_500_000, "train_seeds": (0, 1), "forward_steps": 3_000_000, "eval_seconds": 20.0,
+                 "video_seconds": 3.0, "lessons": ("baseline", "no_air_time", "small_commands", "wide_sigma",
+                                                   "alive_bonus"), "lesson_steps": 2_000_000, "minutes": 20},
+    },
 }
 
 

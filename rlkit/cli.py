@@ -113,6 +113,44 @@ def _bench(args: argparse.Namespace) -> int:
                          config=preset("ppo", args.env_id or "HalfCheetah-v5"))
     if args.what == "go2":
         bench.go2_throughput(num_envs=args.num_envs, steps=args.steps or 51_200, rounds=args.rounds)
+    if args.what == "go2-ppo":
+        bench.go2_training(steps=args.steps or 307_200, rounds=args.rounds)
+    return 0
+
+
+def _go2_train(args: argparse.Namespace) -> int:
+    from rlkit.locomotion import train_go2_reference
+
+    try:
+        train_go2_reference(args.commands, args.reward, name=args.name, steps=args.steps, seeds=args.seeds,
+                            eval_every=args.eval_every, checkpoint_dir=args.checkpoint_dir,
+                            reward_changes={k: float(v) for k, v in _parse_sets(args.weight).items()},
+                            init_checkpoint=args.init_checkpoint, init_note=args.init_note)
+    except (KeyError, ValueError) as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _go2_eval(args: argparse.Namespace) -> int:
+    from rlkit.locomotion import evaluate_saved_policy
+
+    try:
+        evaluate_saved_policy(args.path, args.commands, seconds=args.seconds)
+    except (FileNotFoundError, ValueError, KeyError) as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _go2_lessons(args: argparse.Namespace) -> int:
+    from rlkit.locomotion import train_lessons_reference
+
+    try:
+        train_lessons_reference(args.lessons, steps=args.steps, seed=args.seed)
+    except KeyError as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -145,13 +183,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_curves)
 
     p = sub.add_parser("bench", help="throughput benchmarks, printed as ratios within one run")
-    p.add_argument("what", choices=("ppo-vs-sb3", "go2"))
+    p.add_argument("what", choices=("ppo-vs-sb3", "go2", "go2-ppo"))
     p.add_argument("--env-id", default=None, help="ppo-vs-sb3: default HalfCheetah-v5")
     p.add_argument("--num-envs", type=int, default=256, help="go2: robots stepped together")
     p.add_argument("--steps", type=int, default=None, help="env steps per round and contender "
-                   "(default 100,000; go2: 51,200 per variant)")
+                   "(default 100,000; go2: 51,200 per variant; go2-ppo: 307,200)")
     p.add_argument("--rounds", type=int, default=3, help="alternating rounds (medians are reported)")
     p.set_defaults(func=_bench)
+
+    go2 = sub.add_parser("go2", help="train the Go2 walking policies shipped in data/go2")
+    gsub = go2.add_subparsers(dest="go2_command", required=True)
+    p = gsub.add_parser("train", help="train PPO on a command preset; write its curve and policy to data/go2/")
+    p.add_argument("--commands", default="joystick", help="a Go2 command preset: forward, joystick, omni, x, y, yaw")
+    p.add_argument("--reward", default="legged_gym", help="a reward preset: legged_gym, playground, minimal")
+    p.add_argument("--name", default=None, help="files data/go2/<name>_curve.csv and <name>_policy.npz "
+                   "(default: the command preset)")
+    p.add_argument("--weight", action="append", default=[], metavar="TERM=W",
+                   help="change one term's weight of the reward preset (0 removes it)")
+    p.add_argument("--steps", type=int, default=20_000_000)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--eval-every", type=int, default=1_000_000)
+    p.add_argument("--checkpoint-dir", default=None, help="save every 1M steps here; rerun to resume")
+    p.add_argument("--init-checkpoint", default=None, help="start from this checkpoint of an earlier run (a "
+                   "curriculum stage: same nets, normalizers and history, this run's reward); needs --checkpoint-dir")
+    p.add_argument("--init-note", default="", help="how the --init-checkpoint was made (goes to the provenance)")
+    p.set_defaults(func=_go2_train)
+    p = gsub.add_parser("eval", help="evaluate a saved Go2 policy on 12 deterministic robots")
+    p.add_argument("path", help="e.g. data/go2/joystick_policy.npz")
+    p.add_argument("--commands", default="joystick", help="forward or joystick evaluation commands")
+    p.add_argument("--seconds", type=float, default=20.0)
+    p.set_defaults(func=_go2_eval)
+    p = gsub.add_parser("lessons", help="train the reward-hacking lessons; write data/go2/lessons.csv")
+    p.add_argument("--lessons", nargs="+", default=None, help="default: all of rlkit.locomotion.LESSONS")
+    p.add_argument("--steps", type=int, default=2_000_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_go2_lessons)
 
     p = sub.add_parser("grade", help="autograde a folder of submissions")
     p.add_argument("assignment", help="e.g. 01_spinning_up_concepts")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from rlkit.bench import ppo_vs_sb3, raw_env_rate
+from rlkit.bench import go2_training, ppo_vs_sb3, raw_env_rate
 from rlkit.onpolicy.presets import preset
 
 
@@ -21,3 +21,13 @@ def test_ppo_vs_sb3_alternates_rounds_and_reports_the_ratio_of_medians():
     assert out["ratio"] == out["rlkit"]["median"] / out["sb3"]["median"] > 0
     assert abs(sum(out["rlkit_time_share"].values()) - 1) < 1e-9
     assert any("rlkit / SB3 =" in line for line in lines) and any("round 2" in line for line in lines)
+
+
+def test_go2_training_bench_reports_training_against_the_raw_rate():
+
+
+    lines: list[str] = []
+    out = go2_training(steps=256 * 24 * 2, rounds=1, log=lines.append)
+    assert 0 < out["train_steps_per_s"] < out["raw_steps_per_s"]  # training includes the env, so it is slower
+    assert abs(sum(out["time_split"].values()) - 1) < 1e-9 and len(out["rates"]) == 1
+    assert any("of the raw env rate" in line for line in lines)

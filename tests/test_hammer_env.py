@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from rlkit.algos import hammer_rewards as ref
 from rlkit.envs import hammer_rewards as rw
 from rlkit.envs import make_env
 from rlkit.envs.hammer import (
+    NAIL_START_DEPTH,
     NAIL_TRAVEL,
     OBS_LAYOUT,
     SUCCESS_DEPTH,
@@ -117,40 +119,42 @@ def test_info_carries_every_term_and_the_weighted_sum_is_the_reward():
 
 def test_reward_functions_on_hand_constructed_values():
     p = np.array([0.1, 0.2, 0.0125])
-    assert rw.align_reward(p, p) == 1.0
-    assert rw.align_reward(p + np.array([0, 0, rw.ALIGN_SCALE]), p) == pytest.approx(0.5)
-    assert rw.align_reward(p + np.array([0, 0, 0.06]), p) < rw.align_reward(p + np.array([0, 0, 0.01]), p)
+    assert ref.align_reward(p, p) == 1.0
+    assert ref.align_reward(p + np.array([0, 0, rw.ALIGN_SCALE]), p) == pytest.approx(0.5)
+    assert ref.align_reward(p + np.array([0, 0, 0.06]), p) < ref.align_reward(p + np.array([0, 0, 0.01]), p)
 
-    assert rw.grasp_reward(True, True, True, False) == 1.0  # pinched
-    assert rw.grasp_reward(False, False, True, True) == 1.0  # between the pads, off the table
-    assert rw.grasp_reward(True, False, True, False) == 0.0  # one pad on the table: not held yet
-    assert rw.grasp_reward(True, True, False, False) == 0.0  # a closed fist pushing it: both pads, one side
-    assert rw.grasp_reward(False, False, True, False) == 0.0  # between the pads but on the table, untouched
+    assert ref.grasp_reward(True, True, True, True) == 1.0  # pinched and lifted
+    assert ref.grasp_reward(True, True, True, False) == 0.5  # pinched on the table
+    assert ref.grasp_reward(False, False, True, True) == 1.0  # between the pads, off the table
+    assert ref.grasp_reward(True, False, True, False) == 0.0  # one pad on the table: not held yet
+    assert ref.grasp_reward(True, True, False, False) == 0.0  # a closed fist pushing it: both pads, one side
+    assert ref.grasp_reward(False, False, True, False) == 0.0  # between the pads but on the table, untouched
 
-    assert rw.lift_reward(0.07, 0.07, 0.0175) == 1.0
-    assert rw.lift_reward(0.0175, 0.07, 0.0175) == 0.0
-    assert rw.lift_reward((0.07 + 0.0175) / 2, 0.07, 0.0175) == pytest.approx(0.5)
-    assert rw.lift_reward(0.2, 0.07, 0.0175) == 0.0
+    assert ref.lift_reward(0.07, 0.07, 0.0175) == 1.0
+    assert ref.lift_reward(0.0175, 0.07, 0.0175) == 0.0
+    assert ref.lift_reward((0.07 + 0.0175) / 2, 0.07, 0.0175) == pytest.approx(0.75)
+    assert ref.lift_reward(0.2, 0.07, 0.0175) == 0.0
 
     goal = np.array([0.27, 0.13, 0.07])
-    assert rw.move_reward(goal, goal) == 1.0
-    assert rw.move_reward(goal - np.array([0, 0, 0.05]), goal) == 1.0  # horizontal only: under the goal counts fully
-    assert rw.move_reward(goal - np.array([0.15, 0, 0]), goal) == pytest.approx(0.5)
-    assert rw.move_reward(goal - np.array([1.0, 0, 0]), goal) == 0.0
-    assert rw.move_reward(goal - np.array([0, 0.15 / rw.LINE_WEIGHT, 0]), goal) == pytest.approx(0.5)  # off the line
+    assert ref.move_reward(goal, goal) == 1.0
+    assert ref.move_reward(goal - np.array([0, 0, 0.05]), goal) == 1.0  # horizontal only: under the goal counts fully
+    assert ref.move_reward(goal - np.array([0.15, 0, 0]), goal) == pytest.approx(0.5)
+    assert ref.move_reward(goal - np.array([1.0, 0, 0]), goal) == 0.0
+    assert ref.move_reward(goal - np.array([0, 0.15 / rw.LINE_WEIGHT, 0]), goal) == pytest.approx(0.5)  # off the line
 
-    assert rw.overshoot_penalty(0.20, 0.22) == 0.0  # behind the nail
-    assert rw.overshoot_penalty(0.22, 0.22) == 0.0  # at it (driving it)
-    assert rw.overshoot_penalty(0.22 + 0.01 + 0.03, 0.22) == 1.0  # past it
-    assert 0.0 < rw.overshoot_penalty(0.245, 0.22) < 1.0
+    assert ref.overshoot_penalty(0.20, 0.22) == 0.0  # behind the nail
+    assert ref.overshoot_penalty(0.22, 0.22) == 0.0  # at it (driving it)
+    assert ref.overshoot_penalty(0.22 + 0.01 + 0.03, 0.22) == 1.0  # past it
+    assert 0.0 < ref.overshoot_penalty(0.245, 0.22) < 1.0
 
-    assert rw.slow_penalty(driven=False) == 1.0  # every step before the nail is driven
-    assert rw.slow_penalty(driven=True) == 0.0  # and none after
+    assert ref.slow_penalty(0.0, 0.04) == 1.0  # every step before the head reaches the nail
+    assert ref.slow_penalty(0.01, 0.04) == pytest.approx(0.75)  # less as the nail goes in
+    assert ref.slow_penalty(0.04, 0.04) == 0.0 == ref.slow_penalty(0.05, 0.04)  # none once it is driven
 
-    assert rw.redundant_penalty(True, True, 0.5) == 1.0  # hitting a flush nail
-    assert rw.redundant_penalty(True, True, 0.0) == 0.0  # resting on it
-    assert rw.redundant_penalty(False, True, 0.5) == 0.0  # the nail is not driven yet
-    assert rw.redundant_penalty(True, False, 0.5) == 0.0  # not touching it
+    assert ref.redundant_penalty(True, True, 0.5) == 1.0  # hitting a flush nail
+    assert ref.redundant_penalty(True, True, 0.0) == 0.0  # resting on it
+    assert ref.redundant_penalty(False, True, 0.5) == 0.0  # the nail is not driven yet
+    assert ref.redundant_penalty(True, False, 0.5) == 0.0  # not touching it
 
     assert rw.weighted_terms(dict.fromkeys(rw.TERMS, 1.0), rw.GOOD_WEIGHTS)["overshoot"] == -3.0
 
@@ -224,15 +228,17 @@ def test_redundant_only_when_the_nail_is_already_driven():
 def test_nail_resists_rest_leaning_and_the_hand_but_moves_under_an_impact():
     env = HammerEnv()
     env.reset(seed=0)
+    start = env.nail_depth  # the nail starts 0 .. NAIL_START_DEPTH in
+    assert 0.0 <= start <= NAIL_START_DEPTH
     for _ in range(25):  # 1 s of nothing (fingers half open): gravity alone
         env.step(np.zeros(4, dtype=np.float32))
-    assert env.nail_depth == 0.0
+    assert env.nail_depth == start
 
     env.reset(seed=0)  # the hammer dropped with its face against the nail's head: it leans, then falls
     _park_hand(env)
     _place_hammer(env, _nail_head(env) - np.array([0.001, 0, 0]))
     mujoco.mj_step(env.model, env.data, nstep=200)
-    assert env.nail_depth < 1e-3
+    assert env.nail_depth < start + 1e-3
 
     env.reset(seed=0)  # the hand alone can't touch the nail (collision bits)
     nail = _nail_head(env)
@@ -240,13 +246,13 @@ def test_nail_resists_rest_leaning_and_the_hand_but_moves_under_an_impact():
     mujoco.mj_forward(env.model, env.data)
     for _ in range(10):
         env.step(np.array([1.0, 0.0, 0.0, 1.0], dtype=np.float32))
-    assert env.nail_depth == 0.0
+    assert env.nail_depth == start
 
     env.reset(seed=0)  # a swing: the free hammer's face hits the nail's head at 1 m/s
     _park_hand(env)
     _place_hammer(env, _nail_head(env) - np.array([0.01, 0, 0]), face_vel=(1.0, 0, 0))
     mujoco.mj_step(env.model, env.data, nstep=40)
-    assert env.nail_depth > 0.005
+    assert env.nail_depth > start + 0.005
 
 
 # -- the lesson, scripted -----------------------------------------------------------------------------------
@@ -259,7 +265,102 @@ def test_scripted_expert_drives_the_nail_and_the_pusher_hacks_bad_weights():
     expert_bad = evaluate_hammer(expert_policy, rw.BAD_WEIGHTS, seeds)
     pusher_bad = evaluate_hammer(pushing_policy, rw.BAD_WEIGHTS, seeds)
     assert expert_good["success_rate"] == 1.0 and pusher_good["success_rate"] == 0.0
-    assert expert_good["return"] > 5 * pusher_good["return"]  # good weights: hammering pays, shoving doesn't
+    assert pusher_good["return"] < 0.25 * expert_good["return"]  # good weights: hammering pays, shoving doesn't
     assert pusher_bad["return"] > 0.95 * expert_bad["return"]  # bad weights: shoving pays as well as hammering
-    assert pusher_bad["terms"]["move"] > 85  # of at most 100 (one per step)
+    assert pusher_bad["terms"]["move"] > 80  # of at most 100 (one per step)
     assert sum(expert_good["weighted_terms"].values()) == pytest.approx(expert_good["return"])
+
+
+# -- the student's terms, the eval hook, the reference curves ----------------------------------------------
+
+
+def test_the_env_calls_the_reward_functions_it_is_given(monkeypatch):
+    calls = {k: 0 for k in rw.TERMS}
+
+    def constant(term, value):
+        def fn(*args):
+            calls[term] += 1
+            assert len(args) == len(rw.TERM_SIGNATURES[term][1])  # called with the documented arguments
+            return value
+        return fn
+
+    fns = {k: constant(k, 0.5) for k in rw.TERMS}
+    env = HammerEnv(reward_fns=fns, weights=rw.GOOD_WEIGHTS)
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.zeros(4, dtype=np.float32))
+    assert all(n == 1 for n in calls.values())
+    assert info["reward_terms"] == dict.fromkeys(rw.TERMS, 0.5)
+    w = rw.GOOD_WEIGHTS
+    want = 0.5 * (sum(w[k] for k in rw.PROGRESS_TERMS) - sum(w[k] for k in rw.PENALTY_TERMS))
+    assert reward == pytest.approx(want)
+    assert HammerEnv().reward_fns == ref.REWARD_FNS  # default: the reference terms, where installed
+
+    with pytest.raises(KeyError, match="missing"):
+        HammerEnv(reward_fns={"align": ref.align_reward})
+    with pytest.raises(TypeError, match="must be a function"):
+        HammerEnv(reward_fns={**ref.REWARD_FNS, "move": 1.0})
+    monkeypatch.setattr(rw, "REFERENCE_MODULE", "rlkit.algos.not_there")  # the student edition has no reference
+    with pytest.raises(TypeError, match="notebook 08"):
+        HammerEnv()
+    assert HammerEnv(reward_fns=ref.REWARD_FNS).reward_fns == ref.REWARD_FNS
+
+
+def test_the_nail_starts_partly_driven_and_varies_with_the_seed():
+    env = HammerEnv()
+    starts = [(env.reset(seed=s), env.nail_depth)[1] for s in range(20)]
+    assert all(0.0 <= d <= NAIL_START_DEPTH for d in starts)
+    assert np.std(starts) > NAIL_START_DEPTH / 5  # so the normalized depth is not a constant before any blow
+
+
+def test_hammer_eval_fn_reports_success_and_terms_that_add_up_to_the_return():
+    from rlkit.envs.hammer import hammer_eval_fn
+    from rlkit.evaluation import torch_policy
+    from rlkit.nets import GaussianActor
+
+    actor = GaussianActor(33, 4, (8,))
+    out = hammer_eval_fn(rw.GOOD_WEIGHTS, seeds=(0, 1))(actor, None)
+    assert set(out) == {"success_rate", "nail_depth", *(f"term_{k}" for k in rw.TERMS),
+                        *(f"return_{k}" for k in rw.TERMS)}
+    assert out["success_rate"] == 0.0 and 0.0 <= out["nail_depth"] <= NAIL_START_DEPTH  # an untrained policy
+    policy = torch_policy(actor, deterministic=True)
+    res = evaluate_hammer(policy, rw.GOOD_WEIGHTS, (0, 1))
+    assert out["return_slow"] == pytest.approx(res["weighted_terms"]["slow"])
+    assert sum(out[f"return_{k}"] for k in rw.TERMS) == pytest.approx(res["return"])
+
+
+def test_reference_curves_of_the_hammer_carry_success_and_terms():
+    from rlkit.onpolicy.curves import curve_name, task_eval_fn
+
+    assert curve_name("ppo", "rlkit/Hammer-v0") == "curves/ppo_rlkit-Hammer-v0.csv"
+    assert curve_name("ppo", "HalfCheetah-v5") == "curves/ppo_HalfCheetah-v5.csv"  # unchanged
+    assert task_eval_fn("CartPole-v1") is None
+    assert callable(task_eval_fn("rlkit/HammerBadWeights-v0"))
+
+
+@pytest.mark.parametrize("name, weights", [("curves/ppo_rlkit-Hammer-v0.csv", rw.GOOD_WEIGHTS),
+                                           ("curves/ppo_rlkit-HammerBadWeights-v0.csv", rw.BAD_WEIGHTS)])
+def test_shipped_reference_curves_hold_success_and_a_term_breakdown_that_adds_up(name, weights):
+    from rlkit.data import load_curve, manifest
+
+    c = load_curve(name)  # verifies the checksum in MANIFEST.json
+    assert {"seed", "env_steps", "wall_s", "eval_return", "success_rate", "nail_depth"} <= set(c)
+    total = sum(c[f"return_{k}"] for k in rw.TERMS)
+    np.testing.assert_allclose(total, c["eval_return"], atol=0.05 * len(rw.TERMS))  # rounded to 2 decimals
+    for k in rw.TERMS:
+        sign = 1.0 if k in rw.PROGRESS_TERMS else -1.0
+        np.testing.assert_allclose(c[f"return_{k}"], sign * weights[k] * c[f"term_{k}"], atol=1e-3 * (1 + weights[k]))
+    assert manifest()[name]["provenance"]["command"].startswith("rlkit curves ppo rlkit/Hammer")
+
+
+def test_reference_runs_show_the_lesson():
+    """Good weights drive the nail on most seeds; bad weights never do."""
+    from rlkit.data import load_curve
+
+    good, bad = load_curve("curves/ppo_rlkit-Hammer-v0.csv"), load_curve("curves/ppo_rlkit-HammerBadWeights-v0.csv")
+
+    def final(c, key):
+        return {int(s): float(c[key][c["seed"] == s][-1]) for s in np.unique(c["seed"])}
+
+    good_success, bad_success = final(good, "success_rate"), final(bad, "success_rate")
+    assert sum(v >= 0.8 for v in good_success.values()) >= 2, good_success
+    assert max(bad_success.values()) <= 0.1, bad_success

@@ -8,7 +8,7 @@ and hidden checks (the grader's, never released) are written the same way.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -185,6 +185,8 @@ def seeds_training_check(
     seeds: Callable[[Budget], Sequence[int]],
     n_eval: int = 10,
     condition: str = "",
+    evaluator: Callable[[Callable[[np.ndarray], Any], list[int]], float] | None = None,
+    score_label: str = "mean eval return",
     **details: Any,
 ) -> Make:
     """A training check: train on several seeds in the student's kernel, evaluate each policy here.
@@ -194,6 +196,8 @@ def seeds_training_check(
     ValueError/TypeError/KeyError with the reason when it cannot. Each policy is evaluated on ``n_eval``
     episodes with seeds from the grader's generator, so the verdict never depends on the student's numbers;
     full marks when two thirds of the seeds (rounded up) reach ``threshold``, partial credit below.
+    ``evaluator(policy, eval_seeds) -> score`` replaces the mean return on ``env_id`` (e.g. a Go2 walking
+    speed); ``score_label`` names the score in the feedback.
     """
     from rlkit.evaluation import evaluate
 
@@ -214,16 +218,20 @@ def seeds_training_check(
                     continue
                 try:
                     policy, curve = to_policy(res.value)
-                    result = evaluate(policy, env_id, n_episodes=len(eval_seeds), seeds=eval_seeds)
+                    if evaluator is not None:
+                        score = float(evaluator(policy, eval_seeds))
+                    else:
+                        score = float(evaluate(policy, env_id, n_episodes=len(eval_seeds), seeds=eval_seeds).mean)
                 except (ValueError, TypeError, KeyError, IndexError, RuntimeError) as exc:
                     notes.append(f"seed {seed}: the policy could not be evaluated ({exc})")
                     continue
-                per_seed[str(seed)] = float(result.mean)
+                per_seed[str(seed)] = score
                 if curve is not None:
                     curves[str(seed)] = curve
             passing = sum(1 for r in per_seed.values() if r >= threshold)
-            msg = (f"{passing}/{len(seed_list)} seeds reach mean eval return >= {threshold:g} over "
-                   f"{len(eval_seeds)} grader episodes{condition} (need {required}): "
+            over = "" if evaluator is not None else f" over {len(eval_seeds)} grader episodes"
+            msg = (f"{passing}/{len(seed_list)} seeds reach {score_label} >= {threshold:g}{over}{condition} "
+                   f"(need {required}): "
                    + ", ".join(f"seed {s}: {r:.1f}" for s, r in per_seed.items()))
             if notes:
                 msg += ". " + "; ".join(notes)
@@ -249,3 +257,25 @@ def exported_policy(value: Any, producer: str = "the training function") -> tupl
     if x is not None and y is not None and x.ndim == 1 and x.shape == y.shape and len(x):
         curve = {"x": x.tolist(), "y": y.tolist()}
     return policy, curve
+
+
+def answers_form_check(variable: str, choices: Mapping[str, Sequence[str]], example: str) -> Make:
+    """The public check of a multiple-choice exercise: ``variable`` is a dict answering every question of
+    ``choices`` ({question: allowed answers}) with an allowed answer; whether they are right is the grader's."""
+
+    def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Verify]:
+        def verify(results: list[ProbeResult]) -> Outcome:
+            answers = results[0].value
+            if not isinstance(answers, dict):
+                return Outcome.failed(f"{variable} must be a dict like {{'q1': {example!r}, ...}}.")
+            missing = [q for q in choices if not isinstance(answers.get(q), str)]
+            if missing:
+                return Outcome.failed(f"not answered yet: {', '.join(missing)}.")
+            bad = [q for q, allowed in choices.items() if answers[q].strip().lower() not in allowed]
+            if bad:
+                return Outcome.failed("; ".join(f"{q}: answer with one of {list(choices[q])}" for q in bad) + ".")
+            return Outcome.passed()
+
+        return [Probe(variable)], verify
+
+    return make

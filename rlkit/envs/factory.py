@@ -10,7 +10,6 @@ import gymnasium as gym
 __all__ = ["DMC_PREFIX", "make_env", "parse_dmc_id"]
 
 GO2_PREFIX = "go2:"
-GO2_PREFIX = "go2:"
 DMC_PREFIX = "dmc:"
 
 _UNKNOWN_ID_ERRORS = (

@@ -35,6 +35,12 @@ substep (one substep, 5 ms, earlier), as MuJoCo's acceleration-stage values alwa
 
 from __future__ import annotations
 
+import os
+import sys
+
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco is imported
+
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -48,7 +54,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
 
-from rlkit.envs.go2_rewards import RewardParams, combine_rewards, reward_weights, update_air_time
+from rlkit.envs.go2_rewards import REWARD_TERMS, RewardParams, combine_rewards, reward_weights, update_air_time
 
 __all__ = [
     "ASSET_PATH",
@@ -100,6 +106,7 @@ COMMAND_PRESETS: dict[str, tuple[tuple[float, float], ...]] = {
     "x": ((-1.0, 1.0), (0.0, 0.0), (0.0, 0.0)),
     "y": ((0.0, 0.0), (-1.0, 1.0), (0.0, 0.0)),
     "yaw": ((0.0, 0.0), (0.0, 0.0), (-1.0, 1.0)),
+    "joystick": ((-1.0, 1.0), (-0.5, 0.5), (-1.0, 1.0)),  # the omnidirectional target's ranges
     "forward": ((0.5, 0.5), (0.0, 0.0), (0.0, 0.0)),  # the fixed vx = 0.5 m/s of the minimal recipe
     "stand": ((0.0, 0.0), (0.0, 0.0), (0.0, 0.0)),
 }
@@ -169,6 +176,7 @@ def go2_config(
     physics: str = "legged_gym",
     commands: str | Sequence[Sequence[float]] = "omni",
     reward: str | Mapping[str, float] | None = None,
+    known_terms: Mapping[str, Any] | None = None,
     **overrides: Any,
 ) -> Go2Config:
     """A :class:`Go2Config` from named presets, with any field overridden.
@@ -176,6 +184,8 @@ def go2_config(
     physics: a ``PHYSICS_PRESETS`` name (gains, default pose, action scale, timestep, decimation).
     commands: a ``COMMAND_PRESETS`` name ("omni", "x", "y", "yaw", "forward", "stand") or three (lo, hi).
     reward: a ``go2_rewards.REWARD_PRESETS`` name ("legged_gym", "playground", "minimal") or a weights dict.
+    known_terms: the term names the weights may use (default the library's ``REWARD_TERMS``; add your own
+        terms' names when you pass ``reward_fns`` to the env).
     """
     ranges = COMMAND_PRESETS[commands] if isinstance(commands, str) else tuple(tuple(r) for r in commands)
     if len(ranges) != 3 or any(len(r) != 2 or r[0] > r[1] for r in ranges):
@@ -184,7 +194,7 @@ def go2_config(
     unknown = sorted(set(overrides) - known)
     if unknown:
         raise ValueError(f"unknown Go2Config fields {unknown}")
-    cfg = Go2Config(**PHYSICS_PRESETS[physics], command_ranges=ranges, reward=reward_weights(reward))
+    cfg = Go2Config(**PHYSICS_PRESETS[physics], command_ranges=ranges, reward=reward_weights(reward, known=known_terms))
     return replace(cfg, **overrides)
 
 
@@ -393,6 +403,7 @@ class Go2VecEnv(gym.vector.VectorEnv):
         observation_fn: ObservationFn | None = None,
         seed: int | None = None,
         render_mode: str | None = None,
+        reward_fns: Mapping[str, Callable[..., np.ndarray]] | None = None,
     ) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
@@ -401,7 +412,8 @@ class Go2VecEnv(gym.vector.VectorEnv):
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
         self.observation_fn = observation_fn or default_observation
-        self.weights = reward_weights(dict(cfg.reward))
+        self.reward_fns = {**REWARD_TERMS, **dict(reward_fns or {})}  # your own terms replace or add to the library
+        self.weights = reward_weights(dict(cfg.reward), known=self.reward_fns)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
 
         model = load_model(cfg.model_path, cfg.collisions)
@@ -638,7 +650,8 @@ class Go2VecEnv(gym.vector.VectorEnv):
         s.fell = fell
         truncated = ((self.episode_step >= self.max_episode_steps) & ~fell) | unstable
 
-        reward, terms = combine_rewards(s, self.weights, cfg.reward_params, self.dt, cfg.only_positive_rewards)
+        reward, terms = combine_rewards(s, self.weights, cfg.reward_params, self.dt, cfg.only_positive_rewards,
+                                        self.reward_fns)
         self.last_joint_vel = s.joint_vel.copy()
         self.episode_return += reward
         for name, value in terms.items():
@@ -670,18 +683,54 @@ class Go2VecEnv(gym.vector.VectorEnv):
 
     # -- rendering ------------------------------------------------------------------------------------------
 
-    def render(self, robot: int = 0, camera: str | int = "track", width: int = 640, height: int = 480) -> np.ndarray:
-        """An RGB frame (H, W, 3) of robot ``robot`` (needs offscreen OpenGL: MUJOCO_GL=egl or osmesa)."""
+    def render(self, robot: int = 0, camera: str | int = "track", width: int = 640, height: int = 480,
+               arrows: bool = True) -> np.ndarray:
+        """An RGB frame (H, W, 3) of robot ``robot`` (needs offscreen OpenGL: MUJOCO_GL=egl or osmesa).
+
+        With ``arrows``, the commanded planar velocity (green) and the measured one (red) are drawn from a
+        point above the trunk, in the world frame, 1 m of arrow per 1 m/s; the yaw-rate command and the
+        measured yaw rate are the blue and orange arrows along the vertical (up = counter-clockwise).
+        """
         if self._renderer is None or (self._renderer.width, self._renderer.height) != (width, height):
             if self._renderer is not None:
                 self._renderer.close()
             self._renderer = mujoco.Renderer(self.model, height=height, width=width)
             self._render_data = mujoco.MjData(self.model)
         assert self._render_data is not None
-        self.batch.get_data(robot, self._render_data)
-        mujoco.mj_forward(self.model, self._render_data)
-        self._renderer.update_scene(self._render_data, camera=camera)
+        d = self._render_data
+        self.batch.get_data(robot, d)
+        mujoco.mj_forward(self.model, d)
+        self._renderer.update_scene(d, camera=camera)
+        if arrows:
+            self._draw_velocity_arrows(robot, d)
         return self._renderer.render()
+
+    def _draw_velocity_arrows(self, robot: int, d: mujoco.MjData) -> None:
+        """Add command and measured-velocity arrows to the renderer's scene (body-frame values, drawn in the world)."""
+        assert self._renderer is not None
+        scene = self._renderer.scene
+        w, x, y, z = d.qpos[3:7]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        c, s_ = np.cos(yaw), np.sin(yaw)
+        start = d.qpos[:3] + np.array([0.0, 0.0, 0.15])
+        state = self.last_state
+        measured = (np.zeros(3) if state is None or robot >= len(state.base_lin_vel) else
+                    np.array([*state.base_lin_vel[robot, :2], state.base_ang_vel[robot, 2]]))
+        vectors = (
+            (self.command[robot], (0.1, 0.8, 0.1, 1.0), (0.1, 0.3, 0.9, 1.0)),
+            (measured, (0.9, 0.15, 0.1, 1.0), (1.0, 0.55, 0.0, 1.0)),
+        )
+        for k, (v, planar_rgba, yaw_rgba) in enumerate(vectors):
+            start = start + np.array([0.0, 0.0, 0.03 * k])  # the measured arrows a little higher, both visible
+            planar = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1], 0.0])
+            for vec, rgba, width in ((planar, planar_rgba, 0.012), (np.array([0.0, 0.0, 0.3 * v[2]]), yaw_rgba, 0.01)):
+                if np.linalg.norm(vec) < 1e-3 or scene.ngeom >= scene.maxgeom:
+                    continue
+                geom = scene.geoms[scene.ngeom]
+                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                                    np.asarray(rgba, dtype=np.float32))
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, width, start, start + vec)
+                scene.ngeom += 1
 
     def close(self, **kwargs: Any) -> None:
         if self._renderer is not None:
@@ -704,9 +753,10 @@ class Go2Env(gym.Env):
         config: Go2Config | None = None,
         observation_fn: ObservationFn | None = None,
         render_mode: str | None = None,
+        reward_fns: Mapping[str, Callable[..., np.ndarray]] | None = None,
     ) -> None:
         cfg = replace(config if config is not None else Go2Config(), nthread=1)
-        self.vec = Go2VecEnv(1, cfg, observation_fn)
+        self.vec = Go2VecEnv(1, cfg, observation_fn, reward_fns=reward_fns)
         self.config = cfg
         self.observation_space = self.vec.single_observation_space
         self.action_space = self.vec.single_action_space

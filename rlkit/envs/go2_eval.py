@@ -36,7 +36,7 @@ class Go2EvalResult:
     peak height of the swings that ended (m, nan if no step); ``power`` (N,) mean mechanical power
     sum |tau q_dot| (W); ``contacts`` (T, N, 4) bool feet on the ground (legs FR, FL, RR, RL) and ``times``
     (T,) s: the gait diagram; ``base_velocity`` (T, N, 3) the body-frame (vx, vy, yaw rate); ``alive``
-    (T, N) bool, False from a robot's fall on.
+    (T, N) bool, False from a robot's fall on; ``warmup_steps`` the first steps left out of the means.
     """
 
     commands: np.ndarray
@@ -50,6 +50,7 @@ class Go2EvalResult:
     times: np.ndarray
     base_velocity: np.ndarray
     alive: np.ndarray
+    warmup_steps: int = 0
 
     @property
     def fall_rate(self) -> float:
@@ -100,17 +101,20 @@ def evaluate_go2(
     warmup_seconds: float = 1.0,
     seed: int = 0,
     observation_fn: ObservationFn | None = None,
+    reset_noise: bool = False,
 ) -> Go2EvalResult:
     """Run ``policy`` on one robot per row of ``commands`` (default ``EVAL_COMMANDS``, 12 robots) for ``seconds``.
 
     ``config`` is the training config (its observation, gains, timestep); the evaluation holds commands
-    fixed, starts at the default pose with zero noise and facing +x, and never truncates.
+    fixed, starts at the default pose facing +x (with ``reset_noise``, plus the config's joint and velocity
+    noise drawn from ``seed``, so that robots with the same command differ), and never truncates.
     """
     cmds = EVAL_COMMANDS if commands is None else np.asarray(commands, dtype=np.float64).reshape(-1, 3)
     base = config if config is not None else Go2Config()
     steps = round(seconds / base.control_dt)
-    cfg = replace(base, resample_seconds=None, reset_joint_noise=0.0, reset_velocity_noise=0.0, random_yaw=False,
-                  episode_seconds=max(base.episode_seconds, seconds + 1.0))
+    noise = {} if reset_noise else {"reset_joint_noise": 0.0, "reset_velocity_noise": 0.0}
+    cfg = replace(base, resample_seconds=None, random_yaw=False,
+                  episode_seconds=max(base.episode_seconds, seconds + 1.0), **noise)
     env = Go2VecEnv(len(cmds), cfg, observation_fn=observation_fn, seed=seed)
     env.set_commands(cmds)
     obs, _ = env.reset(seed=seed)
@@ -150,4 +154,5 @@ def evaluate_go2(
         commands=cmds, measured=measured, tracking_error=error, fell=~alive, fall_time=fall_time,
         foot_clearance=clearance, power=power / np.maximum(alive_log.sum(0), 1), contacts=contacts,
         times=(np.arange(steps) + 1) * cfg.control_dt, base_velocity=base_vel, alive=alive_log,
+        warmup_steps=warmup,
     )

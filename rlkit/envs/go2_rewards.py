@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -262,7 +262,8 @@ REWARD_PRESETS: dict[str, dict[str, float]] = {
 DEFAULT_REWARD_WEIGHTS: dict[str, float] = dict(REWARD_PRESETS["legged_gym"])
 
 
-def reward_weights(weights: str | Mapping[str, float] | None = None, **changes: float) -> dict[str, float]:
+def reward_weights(weights: str | Mapping[str, float] | None = None, known: Mapping[str, Any] | None = None,
+                   **changes: float) -> dict[str, float]:
     """A validated weights dict: a preset name (default ``"legged_gym"``) or a dict, with ``changes`` applied.
 
     ``reward_weights("playground", feet_air_time=1.0, energy=0.0)``; unknown term names raise ValueError.
@@ -270,9 +271,11 @@ def reward_weights(weights: str | Mapping[str, float] | None = None, **changes: 
     base = REWARD_PRESETS["legged_gym" if weights is None else weights] if (
         weights is None or isinstance(weights, str)) else weights
     out = {**dict(base), **changes}
-    unknown = sorted(set(out) - set(REWARD_TERMS))
+    names = REWARD_TERMS if known is None else known
+    unknown = sorted(set(out) - set(names))
     if unknown:
-        raise ValueError(f"unknown reward terms {unknown}; known: {sorted(REWARD_TERMS)}")
+        raise ValueError(f"unknown reward terms {unknown}; known: {sorted(names)} (pass your own functions "
+                         "as reward_fns={name: fn} to add a term)")
     return {k: float(v) for k, v in out.items()}
 
 
@@ -282,20 +285,23 @@ def combine_rewards(
     params: RewardParams,
     dt: float,
     only_positive: bool = True,
+    terms_fns: Mapping[str, RewardTerm] | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """``(reward, terms)``: the per-step reward of the batch and each weighted term ``dt * w_k * r_k``.
 
     With ``only_positive`` the sum of all terms but ``termination`` is clipped at 0 and the termination
     term is added afterwards (legged_gym's ``only_positive_rewards``; a penalty inside the clip would be
-    lost whenever the other terms are negative).
+    lost whenever the other terms are negative). ``terms_fns`` (default ``REWARD_TERMS``) maps names to
+    the functions computing them.
     """
+    fns = REWARD_TERMS if terms_fns is None else terms_fns
     n = s.base_pos.shape[0]
     terms: dict[str, np.ndarray] = {}
     total = np.zeros(n)
     for name, w in weights.items():
         if w == 0.0:
             continue
-        value = dt * w * REWARD_TERMS[name](s, params)  # dt * w_k * r_k
+        value = dt * w * np.asarray(fns[name](s, params), dtype=np.float64)  # dt * w_k * r_k
         terms[name] = value
         if name != "termination":
             total += value

@@ -2,16 +2,25 @@
 
 A pincer hand (3 slide joints, 2 fingers) above a table, a hammer lying on it, and a nail sticking out of a
 wooden block, its head 17 cm further along +x and 5 cm higher than the hammer's face (MJCF and physics:
-``assets/hammer.xml``). The nail moves only when pushed harder than its friction (5 N), which a resting or
+``assets/hammer.xml``). The nail moves only when pushed harder than its friction (1.5 N), which a resting or
 leaning hammer never does, and only the hammer's head can touch it; it counts as driven
 (``info["success"]``) once it is ``SUCCESS_DEPTH`` (4 cm of its 5 cm) into the block.
+
+The nail starts 0 to ``NAIL_START_DEPTH`` (1 cm) in. With a nail that always starts all the way out, its
+depth (and its head's x) are constants until the first blow: the running observation normalizer's std of
+them shrinks to ~0 and the first touch sends those inputs to its clip of +-10, far outside anything the
+networks have seen. PPO then learned to carry the hammer's face to 4 mm from the nail and hover there,
+never striking (4 of 5 training runs, 0.6M-1.5M steps); with the start depth varied it strikes within
+0.2M-0.3M steps.
 
 ``expert_policy`` (grasp, lift, hit) and ``pushing_policy`` (shove the hammer along the table: the reward
 hack) are scripted baselines to evaluate any weighting with ``evaluate_hammer`` before training.
 
 The reward is a weighted sum of seven named terms (:mod:`rlkit.envs.hammer_rewards`); the weights are a
-dict given to the env. ``info["reward_terms"]`` holds the raw terms, ``info["weighted_terms"]`` the signed
-weighted ones (they sum to the reward), plus ``success``, ``nail_depth`` and ``is_success``.
+dict given to the env, and so are the term functions (``reward_fns``: notebook 08's, by default the
+reference ones of the instructor-only ``rlkit.algos.hammer_rewards``). ``info["reward_terms"]`` holds
+the raw terms, ``info["weighted_terms"]`` the signed weighted ones (they sum to the reward), plus
+``success``, ``nail_depth`` and ``is_success``.
 
 Registered ids (``rlkit.envs.make_env`` / ``gym.make``): ``rlkit/Hammer-v0`` (``GOOD_WEIGHTS``) and
 ``rlkit/HammerBadWeights-v0`` (``BAD_WEIGHTS``); ``register_hammer(id, weights)`` registers your own.
@@ -60,8 +69,8 @@ from rlkit.envs import hammer_rewards as rw
 from rlkit.envs.registration import register_hammer
 
 __all__ = [
-    "NAIL_TRAVEL", "OBS_LAYOUT", "SUCCESS_DEPTH", "HammerEnv", "evaluate_hammer", "expert_policy", "pushing_policy",
-    "register_hammer",
+    "NAIL_START_DEPTH", "NAIL_TRAVEL", "OBS_LAYOUT", "SUCCESS_DEPTH", "HammerEnv", "evaluate_hammer", "expert_policy",
+    "hammer_eval_fn", "pushing_policy", "register_hammer",
 ]
 
 ASSET = Path(__file__).resolve().parent / "assets" / "hammer.xml"
@@ -79,10 +88,12 @@ OBS_LAYOUT: dict[str, slice] = {
 OBS_DIM = 33
 
 # Start state: the hammer lies at (0, 0) give or take HAMMER_JITTER in x and y; the hand starts above its
-# handle, give or take HAND_JITTER; the nail's y is jittered by NAIL_JITTER (its x and height are fixed).
+# handle, give or take HAND_JITTER; the nail's y is jittered by NAIL_JITTER (its height is fixed), and it
+# starts 0 .. NAIL_START_DEPTH deep.
 HAMMER_JITTER = 0.02
 HAND_JITTER = 0.01
 NAIL_JITTER = 0.015
+NAIL_START_DEPTH = 0.01  # m: the nail starts driven in 0 .. this (so its depth and x vary before any blow)
 HAND_START_HEIGHT = 0.06  # m above the table (the handle's centre is at 0.0125)
 LIFTED = 0.01  # m: the hammer counts as off the table this much above its resting height
 
@@ -91,8 +102,10 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
     """Pick up the hammer, lift its head to the nail and drive the nail in; reward = weighted named terms.
 
     ``weights``: a dict over ``rlkit.envs.hammer_rewards.TERMS`` (missing terms weigh 0; default
-    ``GOOD_WEIGHTS``). ``hand_speed``: m/s at action 1. ``grip_rate``: change of the squeeze command per
-    step at grip action 1. ``frame_skip``: physics steps per action.
+    ``GOOD_WEIGHTS``). ``reward_fns``: the seven term functions by term name (notebook 08's; default: the
+    reference ones, where installed; ``rlkit.envs.hammer_rewards.TERM_SIGNATURES`` lists their arguments).
+    ``hand_speed``: m/s at action 1. ``grip_rate``: change of the squeeze command per step at grip action 1.
+    ``frame_skip``: physics steps per action.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
@@ -100,6 +113,7 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
     def __init__(
         self,
         weights: Mapping[str, float] | None = None,
+        reward_fns: Mapping[str, Callable[..., float]] | None = None,
         max_episode_steps: int = 100,
         frame_skip: int = 8,
         hand_speed: float = 0.5,
@@ -112,6 +126,7 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.weights = rw.check_weights(rw.GOOD_WEIGHTS if weights is None else weights)
+        self.reward_fns = rw.resolve_reward_fns(reward_fns)
         self.max_episode_steps = int(max_episode_steps)
         self.frame_skip = int(frame_skip)
         self.hand_speed = float(hand_speed)
@@ -140,7 +155,6 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._handle_y = (float(m.geom_pos[cap][1] - m.geom_size[cap][1] - m.geom_size[cap][0]),
                           float(m.geom_pos[box][1] + m.geom_size[box][1]))
         self._hammer_body = m.body("hammer").id
-        self._face_body = int(m.site_bodyid[self._site["face"]])
         self._hammer_rest_z = float(m.body_pos[m.body("hammer").id][2])
         self._face_rest_z = float(self._hammer_rest_z + m.site_pos[self._site["face"]][2])
         self._nail_start = m.body_pos[m.body("nail").id] + m.site_pos[self._site["nail_head"]]
@@ -202,15 +216,16 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
         st = self._read() if state is None else state
         face, nail, face_vx = st["face"], st["nail"], float(st["face_vel"][0])
         lifted = st["hammer_z"] > self._hammer_rest_z + LIFTED
+        between = self._handle_between_pads(st["grip"], st["opening"])
+        f = self.reward_fns
         return {
-            "align": rw.align_reward(st["grip"], st["handle"]),
-            "grasp": rw.grasp_reward(st["pad_l"], st["pad_r"], self._handle_between_pads(st["grip"], st["opening"]),
-                                     lifted),
-            "lift": rw.lift_reward(face[2], nail[2], self._face_rest_z),
-            "move": rw.move_reward(face, self.goal),
-            "overshoot": rw.overshoot_penalty(face[0], nail[0]),
-            "slow": rw.slow_penalty(st["depth"] >= SUCCESS_DEPTH),
-            "redundant": rw.redundant_penalty(st["depth"] >= NAIL_TRAVEL - FLUSH_TOL, st["head_on_nail"], face_vx),
+            "align": float(f["align"](st["grip"], st["handle"])),
+            "grasp": float(f["grasp"](st["pad_l"], st["pad_r"], between, lifted)),
+            "lift": float(f["lift"](float(face[2]), float(nail[2]), self._face_rest_z)),
+            "move": float(f["move"](face, self.goal)),
+            "overshoot": float(f["overshoot"](float(face[0]), float(nail[0]))),
+            "slow": float(f["slow"](st["depth"], SUCCESS_DEPTH)),
+            "redundant": float(f["redundant"](st["depth"] >= NAIL_TRAVEL - FLUSH_TOL, st["head_on_nail"], face_vx)),
         }
 
     def _obs(self, st: dict[str, Any]) -> np.ndarray:
@@ -243,6 +258,7 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._nail_y = float(self._nail_start[1] + rng.uniform(-NAIL_JITTER, NAIL_JITTER))
         nail_body = m.body("nail").id
         m.body_pos[nail_body][1] = self._nail_y
+        d.qpos[self._nail_q] = rng.uniform(0.0, NAIL_START_DEPTH)
         mujoco.mj_forward(m, d)
         self._steps = 0
         return self._obs(self._read()), {"nail_depth": 0.0, "success": False}
@@ -329,6 +345,27 @@ def evaluate_hammer(
         "weighted_terms": {k: v / n for k, v in weighted_sums.items()},
         "seeds": seeds,
     }
+
+
+def hammer_eval_fn(
+    weights: Mapping[str, float] | None = None,
+    seeds: Sequence[int] | None = None,
+    **env_kwargs: Any,
+) -> Callable[[Any, Any], dict[str, float]]:
+    """An ``eval_fn`` for ``train_ppo``: at every evaluation, the deterministic policy's ``success_rate``,
+    ``nail_depth``, and per term ``term_<name>`` (mean per-episode sum of the raw term) and ``return_<name>``
+    (the same, weighted and signed: they add up to the return) under ``weights`` (``evaluate_hammer``)."""
+    from rlkit.evaluation import torch_policy
+
+    def eval_fn(actor: Any, obs_rms: Any) -> dict[str, float]:
+        act = torch_policy(actor, deterministic=True)
+        policy = act if obs_rms is None else (lambda obs: act(obs_rms.normalize(obs)))
+        res = evaluate_hammer(policy, weights, seeds, **env_kwargs)
+        return {"success_rate": res["success_rate"], "nail_depth": res["nail_depth"],
+                **{f"term_{k}": v for k, v in res["terms"].items()},
+                **{f"return_{k}": v for k, v in res["weighted_terms"].items()}}
+
+    return eval_fn
 
 
 # -- scripted policies: what a reward rewards, before any training ------------------------------------------

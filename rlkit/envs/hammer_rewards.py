@@ -1,4 +1,4 @@
-"""The hammer lab's reward terms: one small function per term, each in [0, 1], weighted by a dict.
+"""The hammer lab's reward: seven named terms, each in [0, 1], weighted by a dict (notebook 08).
 
 The env (:mod:`rlkit.envs.hammer`) computes every term from the simulator state each step and returns
 
@@ -15,22 +15,27 @@ counts as driven (success) at 4 cm. v_x is the face's velocity along +x.
 
     term       formula (d = distance)                                                 in words
     align      1 / (1 + (d(grip, handle) / 0.03)^2)                                   hand at the handle
-    grasp      1[handle between pads] (1[both pads touch it] or 1[hammer lifted])      hammer held
-    lift       1 - clip(|face_z - nail_z| / (nail_z - face_z_rest), 0, 1)             head at nail height
+    grasp      (1[pinched] + 1[held off the table]) / 2                               hammer held
+    lift       1 - clip(|face_z - nail_z| / (nail_z - face_z_rest), 0, 1)^2           head at nail height
     move       1 - clip(sqrt(dx^2 + (4 dy)^2) / 0.3, 0, 1), (dx, dy) = goal - face     head at the goal in x, y
     overshoot  clip((face_x - nail_x - 0.01) / 0.03, 0, 1)                            head past the nail
-    slow       1[not driven]                                                          every step before the blow
+    slow       1 - clip(depth / 0.04, 0, 1)                                           nail not yet driven
     redundant  1[flush] 1[head touches nail] clip((v_x - 0.02) / 0.08, 0, 1)          hitting a driven nail
 
 ``move`` looks only at the horizontal distance: it is what a hurried designer writes for "bring the head to
 the nail", and what a policy can satisfy by shoving the hammer along the table under the nail. ``lift``
 and ``overshoot`` are what close that loophole, if their weights are large enough.
+
+The term functions themselves are what students write in notebook 08; the reference ones live in the
+instructor-only ``rlkit.algos.hammer_rewards``. This module holds what both share: the names, the weights,
+the constants of the formulas, the call each term gets (``TERM_SIGNATURES``), ``resolve_reward_fns`` and
+the weighted sum.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
+import importlib
+from collections.abc import Callable, Mapping, Sequence
 
 Vec = Sequence[float]  # a 3-vector: a tuple, list or numpy array
 
@@ -40,14 +45,9 @@ __all__ = [
     "PENALTY_TERMS",
     "PROGRESS_TERMS",
     "TERMS",
-    "align_reward",
+    "TERM_SIGNATURES",
     "check_weights",
-    "grasp_reward",
-    "lift_reward",
-    "move_reward",
-    "overshoot_penalty",
-    "redundant_penalty",
-    "slow_penalty",
+    "resolve_reward_fns",
     "weighted_terms",
 ]
 
@@ -71,78 +71,39 @@ OVERSHOOT_MARGIN = 0.01  # m past the nail's head before overshoot starts
 OVERSHOOT_RANGE = 0.03  # m over which overshoot ramps from 0 to 1
 HIT_SPEED = (0.02, 0.1)  # m/s towards a flush nail: from pressing (free) to hitting (the full penalty)
 
+# term -> (function name, the arguments the env calls it with, in order)
+TERM_SIGNATURES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "align": ("align_reward", ("grip_pos", "handle_pos")),
+    "grasp": ("grasp_reward", ("left_touch", "right_touch", "between_pads", "lifted")),
+    "lift": ("lift_reward", ("face_z", "nail_z", "rest_z")),
+    "move": ("move_reward", ("face_pos", "goal_pos")),
+    "overshoot": ("overshoot_penalty", ("face_x", "nail_x")),
+    "slow": ("slow_penalty", ("depth", "success_depth")),
+    "redundant": ("redundant_penalty", ("flush", "head_touches_nail", "face_vx")),
+}
+REFERENCE_MODULE = "rlkit.algos.hammer_rewards"
 
-def _clip01(x: float) -> float:
-    return min(max(float(x), 0.0), 1.0)
-
-
-def align_reward(grip_pos: Vec, handle_pos: Vec, scale: float = ALIGN_SCALE) -> float:
-    """1 when the grip point (between the pads) is at the handle, 1/2 at ``scale`` metres, -> 0 far away.
-
-    A long-tailed tolerance (Meta-World's ``long_tail`` sigmoid), so it pulls from any distance: the hand
-    has to come down to the hammer's height, not just hover above it.
-    """
-    return 1.0 / (1.0 + (math.dist(grip_pos, handle_pos) / scale) ** 2)
-
-
-def grasp_reward(left_touch: bool, right_touch: bool, between_pads: bool, lifted: bool) -> float:
-    """1 when the hammer is held: the handle is between the pads and both pads touch it, or it is between
-    them and off the table (contacts can flicker for a step while the hand moves); else 0.
-
-    A push with one pad, or with a closed fist whose pads both touch the handle from one side, is 0."""
-    return 1.0 if between_pads and ((left_touch and right_touch) or lifted) else 0.0
+RewardFn = Callable[..., float]
 
 
-def lift_reward(face_z: float, nail_z: float, rest_z: float) -> float:
-    """1 when the head's face is at the nail's height, falling linearly to 0 at the hammer's resting height
-    (and as far above the nail): ``1 - clip(|face_z - nail_z| / (nail_z - rest_z), 0, 1)``."""
-    return 1.0 - _clip01(abs(face_z - nail_z) / (nail_z - rest_z))
-
-
-def move_reward(face_pos: Vec, goal_pos: Vec, span: float = MOVE_RANGE, line: float = LINE_WEIGHT) -> float:
-    """Horizontal progress of the head towards the goal: ``1 - clip(sqrt(dx^2 + (line dy)^2) / span, 0, 1)``.
-
-    Only x and y count, so the head may be anywhere in height: under the nail counts as much as at it.
-    Being off the nail's line (dy) counts ``line`` times as much as being short of it (dx): with plain
-    distance, a head parked beside the nail scores as well as one lined up in front of it, and the policy
-    learns to park there (pushing on from beside the nail only overshoots).
-    """
-    d = math.hypot(goal_pos[0] - face_pos[0], line * (goal_pos[1] - face_pos[1]))
-    return 1.0 - _clip01(d / span)
-
-
-def overshoot_penalty(face_x: float, nail_x: float, margin: float = OVERSHOOT_MARGIN,
-                      span: float = OVERSHOOT_RANGE) -> float:
-    """How far the face is past the nail's head along x (it went beside, over or under the nail instead of
-    into it): 0 up to ``margin``, rising linearly to 1 at ``margin + span``. A face pushing the nail sits
-    at the nail's head (x within a few mm), so driving the nail costs nothing."""
-    return _clip01((face_x - nail_x - margin) / span)
-
-
-def slow_penalty(driven: bool) -> float:
-    """Too slow to the impact: 1 for every step before the nail is driven, 0 after.
-
-    A time penalty that only the blow ends: the longer a policy takes to drive the nail, the more it pays
-    (weighted, it is a bonus of ``w_slow`` per step for every step left after the nail is driven). Three
-    tempting variants that look at the head's speed all fail in training: counted only near the nail
-    (within 1.5 or 5 cm), ``1 - clip(v / 0.05, 0, 1)`` is a wall and the policy hovers just outside it;
-    measured along x only it punishes lifting, and the policy drags the hammer along the table; counted
-    everywhere it is gamed, because a clipped penalty costs at most 1 per step: the policy wiggles, creeping
-    towards the nail for a few steps (free) and jumping back in one (1 step's penalty).
-    """
-    return 0.0 if driven else 1.0
-
-
-def redundant_penalty(flush: bool, head_touches_nail: bool, face_vx: float,
-                      hit_speed: tuple[float, float] = HIT_SPEED) -> float:
-    """Hitting a nail that is already driven in: when the nail is flush with the block (it can go no
-    further) and the head touches it, ``clip((v_x - lo) / (hi - lo), 0, 1)`` with ``(lo, hi) = hit_speed``.
-    A head resting or pressing on the nail (below ``lo``) costs nothing, and neither does the blow that
-    drives it flush (the nail was still moving)."""
-    if not (flush and head_touches_nail):
-        return 0.0
-    lo, hi = hit_speed
-    return _clip01((face_vx - lo) / (hi - lo))
+def resolve_reward_fns(reward_fns: Mapping[str, RewardFn] | None = None) -> dict[str, RewardFn]:
+    """The seven term functions, by term name: ``reward_fns`` (the student's, all seven), else the reference
+    ones where installed (the instructor's rlkit), else a TypeError that says what to pass."""
+    if reward_fns is None:
+        try:
+            reference = importlib.import_module(REFERENCE_MODULE)
+        except ModuleNotFoundError:
+            raise TypeError("the hammer env needs your reward terms from notebook 08: pass reward_fns={'align': "
+                            "align_reward, 'grasp': grasp_reward, ...} (all seven, by term name)") from None
+        return dict(reference.REWARD_FNS)
+    missing = [k for k in TERMS if k not in reward_fns]
+    unknown = sorted(set(reward_fns) - set(TERMS))
+    if missing or unknown:
+        raise KeyError(f"reward_fns needs exactly the terms {list(TERMS)}; missing {missing}, unknown {unknown}")
+    for k in TERMS:
+        if not callable(reward_fns[k]):
+            raise TypeError(f"reward_fns[{k!r}] must be a function, got {type(reward_fns[k]).__name__}")
+    return {k: reward_fns[k] for k in TERMS}
 
 
 def check_weights(weights: Mapping[str, float]) -> dict[str, float]:

@@ -3,6 +3,10 @@
 ``rlkit curves ppo HalfCheetah-v5 --seeds 0 1 2 -j 2`` trains each seed in its own process (one torch thread
 each), then writes ``data/curves/ppo_HalfCheetah-v5.csv`` (seed, env_steps, wall_s, eval_return, eval_std) and
 its provenance (command, seeds, config, versions, machine, final returns) into data/MANIFEST.json.
+
+Tasks with measures of their own add columns: the hammer envs (``rlkit curves ppo rlkit/Hammer-v0``, written
+to ``curves/ppo_rlkit-Hammer-v0.csv``) log ``success_rate``, ``nail_depth`` and each reward term's
+per-episode sum, raw (``term_<name>``) and weighted (``return_<name>``), at every evaluation.
 """
 
 from __future__ import annotations
@@ -13,12 +17,29 @@ import sys
 from dataclasses import asdict
 from typing import Any
 
-__all__ = ["curve_name", "make_curves", "train_seed"]
+__all__ = ["curve_name", "make_curves", "task_eval_fn", "train_seed"]
+
+_HISTORY = ("env_steps", "wall_time", "eval_return", "eval_std")
 
 
 def curve_name(algo: str, env_id: str) -> str:
-    """Where the reference curve of ``algo`` on ``env_id`` lives under data/."""
-    return f"curves/{algo.lower()}_{env_id}.csv"
+    """Where the reference curve of ``algo`` on ``env_id`` lives under data/ (a namespace's "/" becomes "-")."""
+    return f"curves/{algo.lower()}_{env_id.replace('/', '-')}.csv"
+
+
+def task_eval_fn(env_id: str) -> Any:
+    """The task's own measures at each evaluation (``train_ppo``'s ``eval_fn``), or None: success rate and
+    reward-term sums for the hammer envs (under the env's own weights)."""
+    import gymnasium as gym
+
+    import rlkit.envs  # noqa: F401  (registers rlkit/Hammer-v0 and friends)
+
+    spec = gym.registry.get(env_id)
+    if spec is None or spec.entry_point != "rlkit.envs.hammer:HammerEnv":
+        return None
+    from rlkit.envs.hammer import hammer_eval_fn
+
+    return hammer_eval_fn(spec.kwargs.get("weights"))
 
 
 def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
@@ -28,8 +49,12 @@ def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any]) -> 
     from rlkit.onpolicy.vpg import train_vpg
 
     cfg = preset(algo, env_id, seed=seed, **overrides)
-    train = train_ppo if algo.lower() == "ppo" else train_vpg
-    result = train(env_id, cfg, progress=False)
+    eval_fn = task_eval_fn(env_id) if algo.lower() == "ppo" else None
+    if eval_fn is not None:
+        result = train_ppo(env_id, cfg, progress=False, eval_fn=eval_fn)
+    else:
+        train = train_ppo if algo.lower() == "ppo" else train_vpg
+        result = train(env_id, cfg, progress=False)
     return {"seed": seed, "history": result.history, "steps_per_s": result.steps_per_s,
             "wall_time": result.wall_time, "final": result.final_eval.mean, "config": asdict(cfg)}
 
@@ -48,10 +73,13 @@ def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: An
     rows = []
     for run in runs:
         h = run["history"]
-        for steps, wall, ret, std in zip(h["env_steps"], h["wall_time"], h["eval_return"], h["eval_std"]):
+        extra = [k for k in h if k not in _HISTORY and len(h[k]) == len(h["env_steps"])]  # the task's measures
+        for i, (steps, wall, ret, std) in enumerate(zip(*(h[k] for k in _HISTORY))):
             rows.append({"seed": run["seed"], "env_steps": steps, "wall_s": round(wall, 2),
-                         "eval_return": round(ret, 2), "eval_std": round(std, 2)})
-        log(f"seed {run['seed']}: final eval return {run['final']:.1f} at {h['env_steps'][-1]:,.0f} steps, "
+                         "eval_return": round(ret, 2), "eval_std": round(std, 2),
+                         **{k: round(float(h[k][i]), 4) for k in extra}})
+        success = f", success rate {h['success_rate'][-1]:.0%}" if "success_rate" in extra else ""
+        log(f"seed {run['seed']}: final eval return {run['final']:.1f}{success} at {h['env_steps'][-1]:,.0f} steps, "
             f"{run['wall_time'] / 60:.1f} min, {run['steps_per_s']:,.0f} training steps/s")
     finals = [r["final"] for r in runs]
     config = {k: v for k, v in runs[0]["config"].items() if k != "seed"}
@@ -59,12 +87,24 @@ def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: An
              f"{ {r['seed']: round(r['final'], 1) for r in runs} }, mean {statistics.mean(finals):.1f}; wall minutes "
              f"per seed {[round(r['wall_time'] / 60, 1) for r in runs]} with {jobs} seed(s) at a time; "
              f"training steps/s {[round(r['steps_per_s']) for r in runs]}")
+    if all("success_rate" in r["history"] for r in runs):
+        notes += (f"; final success rate per seed { {r['seed']: r['history']['success_rate'][-1] for r in runs} }, "
+                  f"first eval step with success >= 0.8 per seed "
+                  f"{ {r['seed']: _first_at(r['history'], 'success_rate', 0.8) for r in runs} }")
     name = curve_name(algo, env_id)
     command = " ".join(["rlkit curves", algo, env_id, "--seeds", *map(str, seeds), "-j", str(jobs),
                         *[f"--set {k}={v}" for k, v in overrides.items()]])
     write_curve(name, rows, {"command": command, "seeds": list(seeds), "config": config, "notes": notes})
     log(f"wrote data/{name}")
     return name
+
+
+def _first_at(history: dict[str, list[float]], key: str, level: float) -> list[float] | None:
+    """``[env_steps, wall_s]`` of the first evaluation with ``history[key] >= level``, or None."""
+    for steps, wall, value in zip(history["env_steps"], history["wall_time"], history[key]):
+        if value >= level:
+            return [int(steps), round(wall, 1)]
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover - `rlkit curves` is the entry point

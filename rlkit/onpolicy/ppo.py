@@ -20,7 +20,7 @@ in :mod:`rlkit.onpolicy.rollout`, shared with VPG.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -64,6 +64,7 @@ class PPOConfig:
     vf_coef: float = 0.5  # weight of the value loss
     max_grad_norm: float = 0.5  # clip the global gradient norm to this
     target_kl: float | None = None  # stop the update early once approx KL exceeds this (None: never)
+    desired_kl: float | None = None  # adapt the lr to keep approx KL near this (rsl_rl); overrides anneal_lr
     normalize_obs: bool = True  # running mean/std observation normalization (frozen for evaluation)
     normalize_reward: bool = True  # divide rewards by the running std of the discounted return
     hidden: tuple[int, ...] = (64, 64)  # hidden layer sizes of actor and critic
@@ -98,6 +99,8 @@ def train_ppo(
     dashboard: Any | None = None,
     checkpoint_dir: str | Path | None = None,
     progress: bool = True,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_fn: Callable[[nn.Module, RunningMeanStd | None], Mapping[str, float]] | None = None,
 ) -> PPOResult:
     """Train PPO on ``env_id`` (Discrete or Box actions) and return the nets, normalizer and eval curve.
 
@@ -107,12 +110,15 @@ def train_ppo(
     With ``checkpoint_dir`` the run saves every ``config.checkpoint_every`` steps and, called again with
     the same arguments, resumes from the newest checkpoint and ends exactly as an uninterrupted run would.
     ``advantages_and_returns(buffer, gamma, lam)``, ``clipped_surrogate_loss`` and ``value_loss`` are the
-    student's functions (default: the reference ones, where installed).
+    student's functions (default: the reference ones, where installed). ``env_kwargs`` go to the env
+    factories (e.g. ``config`` and ``observation_fn`` of a ``"go2:..."`` env); ``eval_fn(actor, obs_rms)``
+    returns the task's own measures (e.g. success rate), logged and kept in the history at every evaluation.
     """
     cfg = config or PPOConfig()
     fns = resolve_functions("train_ppo", advantages_and_returns=advantages_and_returns,
                             clipped_surrogate_loss=clipped_surrogate_loss, value_loss=value_loss)
-    run = TrainingRun("PPO", env_id, cfg, logger, dashboard, checkpoint_dir, progress)  # envs, eval, logs, checkpoints
+    run = TrainingRun("PPO", env_id, cfg, logger, dashboard, checkpoint_dir, progress, env_kwargs,
+                      eval_fn)  # envs, eval, logs, checkpoints
     with torch_settings(cfg.torch_threads), run:  # one torch thread; envs closed even if training is interrupted
         actor, critic = make_actor_critic(run.envs, cfg.hidden, cfg.activation, cfg.log_std_init)
         params = [*actor.parameters(), *critic.parameters()]
@@ -129,7 +135,7 @@ def train_ppo(
         update = step // cfg.batch_size
         while not run.finished and update < num_updates:
             iteration_start = time.perf_counter()
-            if cfg.anneal_lr:
+            if cfg.anneal_lr and cfg.desired_kl is None:
                 optimizer.param_groups[0]["lr"] = (1.0 - update / num_updates) * cfg.learning_rate
 
             # 1. Rollout: T steps of N envs with the current policy.
@@ -142,6 +148,9 @@ def train_ppo(
 
                 # 3. Update: epochs of shuffled minibatches.
                 stats = _update(actor, critic, optimizer, params, buffer, advantages, returns, run.rng, cfg, fns)
+            if cfg.desired_kl is not None:
+                optimizer.param_groups[0]["lr"] = adaptive_learning_rate(
+                    optimizer.param_groups[0]["lr"], stats["approx_kl"], cfg.desired_kl)
             update += 1
             step = update * cfg.batch_size
             stats["explained_variance"] = explained_variance(buffer.values, returns)
@@ -150,6 +159,18 @@ def train_ppo(
             run.log(step, episodes, **stats)
             run.end_of_update(step, last=update == num_updates)  # evaluate, checkpoint, stop when done or solved
         return run.finish(step)
+
+
+def adaptive_learning_rate(lr: float, approx_kl: float, desired_kl: float,
+                           factor: float = 1.5, lo: float = 1e-5, hi: float = 1e-2) -> float:
+    """rsl_rl's KL-adaptive step size: divide by ``factor`` when KL > 2 desired, multiply when KL < desired / 2."""
+    if approx_kl != approx_kl:  # NaN: no gradient step was taken
+        return lr
+    if approx_kl > 2.0 * desired_kl:
+        return max(lr / factor, lo)
+    if approx_kl < 0.5 * desired_kl:
+        return min(lr * factor, hi)
+    return lr
 
 
 def _update(

@@ -36,6 +36,14 @@ PRESETS: dict[tuple[str, str], Any] = {
                                        gamma=0.98, gae_lambda=0.92),
     # Hopper: log_std -1 as well, CleanRL's gamma 0.99 / lambda 0.95 (gamma 0.98 / lambda 0.92 plateaued near 700).
     ("ppo", "Hopper-v5"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0),
+    # The hammer lab (notebook 08): the MuJoCo defaults with log_std -1 (std 0.37 of an action in [-1, 1]:
+    # with std 1 the hand flails and drops the hammer); 1M steps, about 7 minutes on 2 free cores (14-16
+    # measured on 2 cores shared with other training jobs). Good weights drive the nail after 0.2M-0.25M
+    # steps (seeds 0 and 2; seed 1 stalls off the nail's line). The same for both weightings, so that only
+    # the reward differs between the good and the bad run.
+    ("ppo", "rlkit/Hammer-v0"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0),
+    ("ppo", "rlkit/HammerBadWeights-v0"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000,
+                                                  log_std_init=-1.0),
 }
 
 

@@ -259,12 +259,16 @@ class TrainingRun:
         dashboard: Any | None = None,
         checkpoint_dir: str | Path | None = None,
         progress: bool = True,
+        env_kwargs: dict[str, Any] | None = None,
+        eval_fn: Callable[[nn.Module, RunningMeanStd | None], Mapping[str, float]] | None = None,
     ) -> None:
         self.config = config
+        self.eval_fn = eval_fn
         self.rng = seed_everything(config.seed)  # python, numpy, torch; the Generator shuffles minibatches
-        self.envs = make_vec_env(env_id, config.num_envs, seed=config.seed)
+        env_kwargs = dict(env_kwargs or {})
+        self.envs = make_vec_env(env_id, config.num_envs, seed=config.seed, **env_kwargs)
         self.obs, _ = self.envs.reset(seed=[config.seed + i for i in range(config.num_envs)])
-        self.eval_env = make_env(env_id)
+        self.eval_env = make_env(env_id, **env_kwargs)
         self.logger = logger if logger is not None else Logger(None)
         self.dashboard = dashboard
         self.checkpointer = (
@@ -341,10 +345,16 @@ class TrainingRun:
                 n_episodes=self.config.eval_episodes,
                 obs_normalizer=self.obs_rms,
             )
+        extra: dict[str, float] = {}
+        if self.eval_fn is not None:  # the task's own measures (success rate, tracking error), same points
+            with self.timer("eval"):
+                extra = {k: float(v) for k, v in self.eval_fn(self.actor, self.obs_rms).items()}
         if record:
             for key, value in zip(_HISTORY_KEYS, (step, self.wall_time, result.mean, result.std)):
                 self.history[key].append(float(value))
-            self._emit(step, {"eval_return": result.mean, "eval_std": result.std})
+            for key, value in extra.items():
+                self.history.setdefault(key, []).append(value)
+            self._emit(step, {"eval_return": result.mean, "eval_std": result.std, **extra})
         self.last_eval, self._last_eval_step = result, step
         return result
 
@@ -444,7 +454,7 @@ class TrainingRun:
         if step == 0:
             return 0
         extra = self.checkpointer.extra
-        self.history = {k: [float(v) for v in extra["history"][k]] for k in _HISTORY_KEYS}
+        self.history = {k: [float(v) for v in values] for k, values in extra["history"].items()}
         self._elapsed_before = float(extra["wall_time"])
         self._started = time.perf_counter()
         self.timings.update({k: float(v) for k, v in extra["timings"].items()})

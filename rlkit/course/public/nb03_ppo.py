@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from rlkit.budget import Budget
-from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, as_array
+from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, answers_form_check, as_array
 
 HELPERS = "__import__('rlkit.course.public.nb03_ppo', fromlist=['make_buffer'])"
 
@@ -259,22 +259,7 @@ DIAGNOSES = ("step-too-large", "exploration-collapsed", "critic-not-learning", "
 QUESTIONS = ("q1", "q2", "q3", "q4")
 
 
-def _make_answered(rng: np.random.Generator, budget: Budget):
-    """Checks the form of the answers only; whether they are right is for the grader."""
-
-    def verify(results: list[ProbeResult]) -> Outcome:
-        answers = results[0].value
-        if not isinstance(answers, dict):
-            return Outcome.failed("DIAGNOSES must be a dict like {'q1': 'healthy', ...}.")
-        missing = [q for q in QUESTIONS if not isinstance(answers.get(q), str)]
-        if missing:
-            return Outcome.failed(f"not answered yet: {', '.join(missing)}.")
-        bad = [q for q in QUESTIONS if answers[q].strip().lower() not in DIAGNOSES]
-        if bad:
-            return Outcome.failed(f"{', '.join(bad)}: answer with one of {list(DIAGNOSES)}.")
-        return Outcome.passed()
-
-    return [Probe("DIAGNOSES")], verify
+_make_answered = answers_form_check("DIAGNOSES", {q: DIAGNOSES for q in QUESTIONS}, "healthy")
 
 
 SUITE = Suite("03_ppo", [

@@ -27,9 +27,11 @@
   and stiff contacts (solimp 0.99), so a pinch holds the hammer against the blow on the nail; impratio 3
   stiffens friction against slow creep. Box-on-box pads hold as well but cost about twice the CPU.
 
-  The nail resists with Coulomb friction (frictionloss 5 N: a resting or leaning hammer does not move it)
-  plus damping (10 N s/m); a free hammer swung into it at 1 m/s drives it about 1.7 cm, a push by the hand
-  (up to 30 N) drives it all the way. Only the hammer head collides with the nail (collision bits below).
+  The nail resists with Coulomb friction (frictionloss 1.5 N: a resting or leaning hammer does not move it)
+  plus damping (3 N s/m). A free hammer swung into it drives it 0 cm at 0.1 m/s, 1.5 cm at 0.3 m/s and
+  4.4 cm at 1 m/s; a push by the hand (up to 30 N) drives it all the way. Only the hammer head collides
+  with the nail (collision bits below). With 5 N and 10 N s/m, a touch moves it too little to be noticed:
+  PPO learns to carry the hammer to within a centimetre of the nail and park it there.
 
   Collision bits (contype / conaffinity): 1 world (table, block), 2 hand, 4 hammer, 8 nail.
     world 1/6, hand 2/5, handle 4/3, head 4/11, nail 8/0: hand-world, hand-hammer, hammer-world and
@@ -80,7 +82,7 @@
 
     <!-- the nail: its head starts 5 cm in front of the block; nail_slide is the depth driven in -->
     <body name="nail" pos="0.22 0.13 0.07">
-      <joint name="nail_slide" type="slide" axis="1 0 0" range="0 0.05" damping="10" frictionloss="5"
+      <joint name="nail_slide" type="slide" axis="1 0 0" range="0 0.05" damping="3" frictionloss="1.5"
              armature="0.05"/>
       <geom name="nail_head" type="cylinder" size="0.015 0.003" euler="0 1.5708 0" mass="0.01"
             rgba="0.75 0.75 0.78 1" contype="8" conaffinity="0"/>
