@@ -34,8 +34,11 @@ PRESETS: dict[tuple[str, str], Any] = {
     # With the CleanRL defaults (log_std 0, gamma 0.99) seed 0 plateaued near 800 (flipped gait).
     ("ppo", "HalfCheetah-v5"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0,
                                        gamma=0.98, gae_lambda=0.92),
-    # Hopper: log_std -1 as well, CleanRL's gamma 0.99 / lambda 0.95 (gamma 0.98 / lambda 0.92 plateaued near 700).
-    ("ppo", "Hopper-v5"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0),
+    # Hopper: log_std -1 as well, CleanRL's gamma 0.99 / lambda 0.95 (gamma 0.98 / lambda 0.92 plateaued near 700),
+    # and Tianshou's update: 64-sample minibatches, vf_coef 0.25, no value clipping (mean 2,270 at 1M against
+    # 1,723 with 256-sample minibatches and the clipped value loss).
+    ("ppo", "Hopper-v5"): replace(_PPO_MUJOCO, total_steps=1_000_000, eval_every=50_000, log_std_init=-1.0,
+                                  num_minibatches=32, vf_coef=0.25, clip_vloss=False),
     # The hammer lab (notebook 08): the MuJoCo defaults with log_std -1 (std 0.37 of an action in [-1, 1]:
     # with std 1 the hand flails and drops the hammer); 1M steps, about 7 minutes on 2 free cores (14-16
     # measured on 2 cores shared with other training jobs). Good weights drive the nail after 0.2M-0.25M
