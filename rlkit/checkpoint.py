@@ -31,6 +31,7 @@ __all__ = [
     "latest_checkpoint",
     "load_checkpoint",
     "save_checkpoint",
+    "start_stage_from",
 ]
 
 CHECKPOINT_FORMAT = "rlkit-checkpoint"
@@ -79,6 +80,18 @@ def _atomic_torch_save(obj: Any, path: Path) -> None:
     """``torch.save`` to a temp file beside ``path``, fsync, then atomically rename it to ``path``."""
     with atomic_open(path, "wb") as f:
         torch.save(obj, f)
+
+
+def start_stage_from(checkpoint: str | Path, directory: str | Path) -> Path:
+    """Copy ``checkpoint`` into ``directory`` under the checkpointer's name, marked not finished, so a run given
+    that directory resumes from it as the next stage of a curriculum (same nets, normalizers, RNG and history),
+    also when the checkpoint is the final one of a run that ended."""
+    payload = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    payload["extra"] = {**payload.get("extra", {}), "finished": False}
+    path = checkpoint_path(Path(directory), int(payload["step"]))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_torch_save(payload, path)
+    return path
 
 
 def save_checkpoint(

@@ -136,7 +136,7 @@ def _go2_eval(args: argparse.Namespace) -> int:
     from rlkit.locomotion import evaluate_saved_policy
 
     try:
-        evaluate_saved_policy(args.path, args.commands, seconds=args.seconds)
+        evaluate_saved_policy(args.path, args.commands, seconds=args.seconds, seeds=args.seeds)
     except (FileNotFoundError, ValueError, KeyError) as exc:
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
@@ -212,6 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", help="e.g. data/go2/joystick_policy.npz")
     p.add_argument("--commands", default="joystick", help="forward or joystick evaluation commands")
     p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="start-state noise seeds: 12 trials each")
     p.set_defaults(func=_go2_eval)
     p = gsub.add_parser("lessons", help="train the reward-hacking lessons; write data/go2/lessons.csv")
     p.add_argument("--lessons", nargs="+", default=None, help="default: all of rlkit.locomotion.LESSONS")

@@ -12,7 +12,7 @@ loads without pickle.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -227,9 +227,8 @@ def train_go2_reference(
     ``init_checkpoint``: a checkpoint of an earlier stage (e.g. trained with other weights) that the first
     seed resumes from, as the next stage of a curriculum; ``init_note`` says how it was made.
     """
-    import shutil
-
     from rlkit import data
+    from rlkit.checkpoint import start_stage_from
 
     name = name or commands
     changes = dict(reward_changes or {})
@@ -243,9 +242,8 @@ def train_go2_reference(
             raise ValueError("--init-checkpoint needs --checkpoint-dir (the run resumes from a copy in it)")
         target = Path(checkpoint_dir) / f"seed{seeds[0]}"
         target.mkdir(parents=True, exist_ok=True)
-        if not any(target.glob("ckpt_*.pt")):  # the checkpointer's file name, so the run resumes from it
-            step = int(torch.load(init_checkpoint, map_location="cpu", weights_only=False)["step"])
-            shutil.copy2(init_checkpoint, target / f"ckpt_{step:010d}.pt")
+        if not any(target.glob("ckpt_*.pt")):  # a rerun resumes from its own newer checkpoints instead
+            start_stage_from(init_checkpoint, target)
         command += f" --init-checkpoint {init_checkpoint}"
         stage = f"; stage 2 of a curriculum, resumed from {Path(init_checkpoint).name} ({init_note})"
     rows: list[dict[str, Any]] = []
@@ -395,15 +393,32 @@ def go2_video_frames(policy: Callable[[np.ndarray], np.ndarray], config: Go2Conf
 
 
 def evaluate_saved_policy(path: str | Path, commands: str = "joystick", seconds: float = 20.0,
-                          log: Callable[[str], None] = print) -> dict[str, float]:
+                          seeds: Sequence[int] = (0,), log: Callable[[str], None] = print) -> dict[str, float]:
     """What ``rlkit go2 eval PATH`` prints: a saved policy's :func:`go2_metrics` on a command preset's
-    evaluation commands, and each robot's command, measured velocity and clearance."""
+    evaluation commands, each robot's command, measured velocity and clearance (first seed), and with several
+    ``seeds`` (each a new draw of the start-state noise: 12 more trials) the metrics per seed. Returns the
+    mean over seeds, plus ``falls`` (robots that fell, all seeds) and ``trials``."""
     policy, config, meta = load_go2_policy(path)
     cmds = eval_commands_for(commands)
-    result = evaluate_go2(policy, config, commands=cmds, seconds=seconds, reset_noise=True)
-    metrics = go2_metrics(result)
     log(f"{path}: trained on {meta.get('commands', '?')} for {meta.get('env_steps', '?')} steps; "
-        f"{len(cmds)} robots x {seconds:g} s")
+        f"{len(cmds)} robots x {seconds:g} s, {len(seeds)} seed(s) of start-state noise")
+    per_seed, falls = [], 0
+    for k, seed in enumerate(seeds):
+        result = evaluate_go2(policy, config, commands=cmds, seconds=seconds, seed=int(seed), reset_noise=True)
+        per_seed.append(go2_metrics(result))
+        falls += int(result.fell.sum())
+        if k == 0:
+            _log_robots(result, cmds, log)
+        log(f"seed {seed}: " + ", ".join(f"{m} {v:.3f}" for m, v in per_seed[-1].items()))
+    metrics = {m: float(np.mean([d[m] for d in per_seed])) for m in per_seed[0]}
+    if len(seeds) > 1:
+        log(f"mean of {len(seeds)} seeds: " + ", ".join(f"{m} {v:.3f}" for m, v in metrics.items())
+            + f"; {falls} of {len(seeds) * len(cmds)} robots fell")
+    return {**metrics, "falls": float(falls), "trials": float(len(seeds) * len(cmds))}
+
+
+def _log_robots(result: Go2EvalResult, cmds: np.ndarray, log: Callable[[str], None]) -> None:
+    """One line per robot: command, measured velocity, linear-velocity error after the warm-up, clearance."""
     log(f"{'command (vx, vy, yaw)':>24s} {'measured':>24s} {'|c_xy - v_xy|':>14s} {'clearance':>10s} {'fell':>5s}")
     counted = result.alive.copy()
     counted[: result.warmup_steps] = False
@@ -412,5 +427,3 @@ def evaluate_saved_policy(path: str | Path, commands: str = "joystick", seconds:
         e = float((err[:, i] * counted[:, i]).sum() / max(counted[:, i].sum(), 1))
         log(f"{np.array2string(c, precision=2):>24s} {np.array2string(result.measured[i], precision=2):>24s} "
             f"{e:14.3f} {result.foot_clearance[i] * 100:8.1f} cm {bool(result.fell[i])!s:>5s}")
-    log(", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
-    return metrics

@@ -2,8 +2,8 @@
 student notebook gets 0 without crashing, and mutants (one bug each) land strictly in between.
 
 Two grading runs: the ``grade`` budget for the solution and the untouched notebook (the solution's training
-check trains PPO on 3 seeds x 300k steps: 12.4 minutes measured on 2 cores shared with other training jobs,
-about 6 on free ones; the seeds drove the nail on 80%, 100% and 100% of the grader's start states), and the
+check trains PPO on 3 seeds x 300k steps: 10.5 minutes measured on 2 cores; each seed drove the nail on
+100% of the grader's start states), and the
 ``smoke`` budget for the mutants, so that their training checks do not spend the grade budget (in smoke every
 training check fails, 4k steps are far too few to drive a nail; only their unit checks count).
 """
@@ -17,13 +17,14 @@ from grading_support import statuses as check_statuses
 pytestmark = pytest.mark.slow
 
 ASSIGNMENT = "08_reward_design_hammer"
-FULL = 18.0
+FULL = 21.0
 OPTIONS = dict(seed=5, jobs=2, cell_timeout_s=120, test_timeout_s=60, memory_mb=3000)
 TRAINING = "ppo_hammer"
 TERM_CHECKS = {"align_reward", "grasp_reward", "lift_reward", "move_reward", "overshoot_penalty", "slow_penalty",
                "redundant_penalty"}
 QUESTIONS = {"q1", "q2", "q3", "q4"}
-UNIT_CHECKS = TERM_CHECKS | {"weights"} | QUESTIONS
+PPO_CHECKS = {"ppo_surrogate", "ppo_value_loss", "ppo_gae"}
+UNIT_CHECKS = PPO_CHECKS | TERM_CHECKS | {"weights"} | QUESTIONS
 
 # name -> (answer cell, text in the solution, replacement): one bug a student could make
 MUTANTS = {
@@ -39,7 +40,9 @@ MUTANTS = {
     # nearly everything on move: the hacked weighting handed in as the answer to exercise 3
     "mutant_bad_weights": ("ex3_weights", '"move": 2.5,', '"move": 100.0,'),
     # the return taken for the measure of the task
-    "mutant_q3_return": ("ex5_hacking", '"q3": "success_rate"', '"q3": "return"'),
+    # the value loss without its 1/2 (notebook 03's exercise 2, pasted wrong)
+    "mutant_value_loss_no_half": ("ex4_your_ppo", "return 0.5 * unclipped.mean()", "return unclipped.mean()"),
+    "mutant_q3_return": ("ex6_hacking", '"q3": "success_rate"', '"q3": "return"'),
 }
 
 
@@ -85,7 +88,7 @@ def test_untouched_student_notebook_scores_zero_without_crashing(graded):
     rec = graded["records"]["untouched"]
     assert rec["status"] == "ok" and rec["score"] == 0, (rec["status"], rec["problems"])
     statuses = check_statuses(rec)
-    assert {statuses[n] for n in TERM_CHECKS} == {"not_implemented"}, why(rec)
+    assert {statuses[n] for n in TERM_CHECKS | PPO_CHECKS} == {"not_implemented"}, why(rec)
     assert statuses[TRAINING] in ("not_implemented", "failed", "exception"), why(rec)
 
 
@@ -95,6 +98,7 @@ def test_untouched_student_notebook_scores_zero_without_crashing(graded):
     ("mutant_overshoot_no_margin", {"overshoot_penalty"}, 1),
     ("mutant_bad_weights", {"weights"}, 2),
     ("mutant_q3_return", {"q3"}, 1),
+    ("mutant_value_loss_no_half", {"ppo_value_loss"}, 1),
 ])
 def test_each_mutant_loses_exactly_its_points(graded_smoke, name, failing, lost):
     rec = graded_smoke["records"][name]

@@ -180,3 +180,28 @@ def test_rebuild_restores_locked_cells_and_keeps_answers():
     assert "np.allclose = lambda" not in "".join(sources)
     assert ("ex4_returns", answer.source) in out.cells
     assert not out.problems
+
+
+def test_grading_kernel_sees_only_the_student_edition_of_rlkit(tmp_path):
+    """The grader's rlkit is an editable install whose import hook would find rlkit.algos (the reference
+    solutions) for a submission; the kernel's startup file must keep every rlkit import on the student copy."""
+    import importlib.util
+
+    from rlkit.grading.kernel import GradingKernel, KernelLimits
+    from rlkit.grading.runner import release_rlkit
+
+    assert importlib.util.find_spec("rlkit.algos") is not None  # here, in the instructor's process
+    lib = release_rlkit(tmp_path / "lib")
+    (tmp_path / "sub").mkdir()
+    env = {"PYTHONPATH": str(lib), "IPYTHONDIR": str(lib / "ipython")}
+    kernel = GradingKernel(tmp_path / "sub", KernelLimits(cell_timeout_s=60, memory_mb=3000, env=env))
+    kernel.start()
+    try:
+        found = kernel.execute("import rlkit.onpolicy.ppo as m; assert m.__file__.startswith("
+                               f"{str(lib.resolve())!r}), m.__file__", timeout_s=60)
+        assert found.status == "ok", found.error
+        for hidden in ("rlkit.algos", "rlkit.algos.hammer_rewards", "rlkit.grading.hidden"):
+            res = kernel.execute(f"import {hidden}", timeout_s=60)
+            assert res.status == "error" and "student edition" in res.error, (hidden, res.status, res.error)
+    finally:
+        kernel.shutdown()

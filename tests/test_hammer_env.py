@@ -165,12 +165,13 @@ def test_reward_functions_on_hand_constructed_values():
 def test_align_is_maximal_with_the_hand_at_the_handle():
     env = HammerEnv()
     env.reset(seed=0)
-    start = env.reward_terms()["align"]
+    _park_hand(env)
+    far = env.reward_terms()["align"]
     handle = env.data.site_xpos[env.model.site("handle").id].copy()
     env.data.qpos[_hand_q(env)] = [handle[0], handle[1], 0.015]  # grip point at the handle (its lowest height)
     mujoco.mj_forward(env.model, env.data)
     at_handle = env.reward_terms()["align"]
-    assert at_handle > 0.99 > 0.5 > start
+    assert at_handle > 0.99 > 0.5 > far
 
 
 def test_grasp_only_when_the_handle_is_held():
@@ -186,11 +187,24 @@ def test_grasp_only_when_the_handle_is_held():
     assert grasped_at is not None and grasped_at < 12
     assert obs[OBS_LAYOUT["handle"]][2] > 0.03  # ... and lifted with it
 
-    env.reset(seed=0)  # pushing with a closed fist never counts as a grasp
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=0)  # pushing with the open hand never counts as a grasp, though it moves the hammer
+    handle_x = obs[OBS_LAYOUT["handle"]][0]
     for _ in range(40):
         obs, _, _, _, info = env.step(pushing_policy(obs))
         assert info["reward_terms"]["grasp"] == 0.0
+    assert obs[OBS_LAYOUT["handle"]][0] > handle_x + 0.1
+
+
+def test_the_hand_starts_open_with_its_pads_either_side_of_the_handle():
+    env = HammerEnv()
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        d, m = env.data, env.model
+        pad_l, pad_r = (d.geom_xpos[m.geom(n).id] for n in ("pad_l", "pad_r"))
+        handle = d.site_xpos[m.site("handle").id]
+        assert pad_l[0] < handle[0] - 0.0125 and pad_r[0] > handle[0] + 0.0125  # the handle lies between them
+        assert obs[OBS_LAYOUT["opening"]][0] > 0.075  # fully open ...
+        assert obs[OBS_LAYOUT["pad_touch"]].tolist() == [0.0, 0.0]  # ... and not touching the handle
 
 
 def test_overshoot_only_with_the_head_past_the_nail():

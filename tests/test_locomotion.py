@@ -84,6 +84,42 @@ def test_saved_policy_loads_without_the_trainer_and_acts_the_same(tmp_path):
         load_go2_policy(tmp_path / "missing.npz")
 
 
+def test_a_second_stage_resumes_from_the_first_stages_final_checkpoint(tmp_path, monkeypatch):
+    from rlkit.checkpoint import latest_checkpoint
+    from rlkit.data import manifest
+    from rlkit.locomotion import train_go2_reference
+
+    monkeypatch.setenv("RLKIT_DATA", str(tmp_path / "data"))
+    batch = GO2_PPO.num_envs * GO2_PPO.num_steps
+    quiet = dict(seeds=[0], eval_every=batch, log=lambda _: None)
+    train_go2_reference("joystick", name="stage1", steps=batch, checkpoint_dir=tmp_path / "s1", **quiet)
+    stage1 = latest_checkpoint(tmp_path / "s1" / "seed0")
+    train_go2_reference("joystick", name="stage2", steps=3 * batch, checkpoint_dir=tmp_path / "s2",
+                        reward_changes={"foot_clearance": -1.0}, init_checkpoint=stage1, init_note="one update",
+                        **quiet)
+    _, _, meta = load_go2_policy(tmp_path / "data" / "go2" / "stage2_policy.npz")
+    assert meta["env_steps"] == 3 * batch  # went on past the finished stage 1 instead of stopping at its step
+    entry = manifest()["go2/stage2_policy.npz"]
+    assert "--init-checkpoint" in entry["provenance"]["command"] and "one update" in entry["provenance"]["notes"]
+
+
+def test_saved_policy_evaluation_over_several_noise_seeds(tmp_path):
+    from rlkit.locomotion import evaluate_saved_policy
+
+    result, cfg = train_go2("joystick", "legged_gym", config=replace(TINY, eval_every=None), progress=False)
+    path = save_go2_policy(tmp_path / "p.npz", result, cfg, {"commands": "joystick"})
+    lines: list[str] = []
+    one = evaluate_saved_policy(path, seconds=3.0, seeds=[3], log=lines.append)
+    two = evaluate_saved_policy(path, seconds=3.0, seeds=[3, 4], log=lines.append)
+    assert one["trials"] == 12 and two["trials"] == 24
+    other = evaluate_saved_policy(path, seconds=3.0, seeds=[4], log=lines.append)
+    for m in ("lin_vel_error", "fall_rate"):  # the mean over seeds of the per-seed metrics
+        assert two[m] == pytest.approx((one[m] + other[m]) / 2)
+    assert two["falls"] == one["falls"] + other["falls"]
+    assert one["lin_vel_error"] != other["lin_vel_error"]  # another seed is another draw of start states
+    assert any(line.startswith("mean of 2 seeds") for line in lines)
+
+
 def _result(commands, velocity, alive, warmup=0):
     t, n = alive.shape
     return Go2EvalResult(

@@ -259,6 +259,22 @@ def test_checkpoint_resume_matches_an_uninterrupted_run(tmp_path):
     torch.testing.assert_close(next(again.actor.parameters()), next(full.actor.parameters()), rtol=0, atol=0)
 
 
+def test_a_curriculum_stage_goes_on_from_a_finished_runs_final_checkpoint(tmp_path):
+    from rlkit.checkpoint import latest_checkpoint, start_stage_from
+
+    def config(total_steps):
+        return PPOConfig(num_envs=2, num_steps=64, total_steps=total_steps, checkpoint_every=256, eval_every=256,
+                         eval_episodes=2, seed=3)
+
+    stage1 = train_ppo("CartPole-v1", config(512), checkpoint_dir=tmp_path / "stage1", progress=False)
+    start_stage_from(latest_checkpoint(tmp_path / "stage1"), tmp_path / "stage2")
+    stage2 = train_ppo("CartPole-v1", config(1024), checkpoint_dir=tmp_path / "stage2", progress=False)
+    assert stage2.env_steps == 1024  # without the reset "finished" flag it would stop at once, at 512
+    assert stage2.history["env_steps"][: len(stage1.history["env_steps"])] == stage1.history["env_steps"]
+    assert stage2.history["env_steps"][-1] == 1024
+    assert not torch.equal(next(stage2.actor.parameters()), next(stage1.actor.parameters()))
+
+
 def test_export_round_trip_rebuilds_the_same_policy_without_the_trainer():
     from rlkit.course.serialize import decode, encode
     from rlkit.onpolicy.export import policy_from_export

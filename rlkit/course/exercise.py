@@ -153,6 +153,28 @@ def compare_calls(
     return make
 
 
+def all_of(*makes: Make) -> Make:
+    """One check that passes when every one of ``makes`` passes (their probes run one after the other); the
+    first failing part's outcome is the check's. For reusing another notebook's checks as one exercise."""
+
+    def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Verify]:
+        parts = [m(rng, budget) for m in makes]
+
+        def verify(results: list[ProbeResult]) -> Outcome:
+            start, messages = 0, []
+            for probes, part_verify in parts:
+                outcome = part_verify(results[start:start + len(probes)])
+                start += len(probes)
+                if outcome.score < 1.0:
+                    return outcome
+                messages.append(outcome.message)
+            return Outcome.passed("; ".join(messages))
+
+        return [p for probes, _ in parts for p in probes], verify
+
+    return make
+
+
 def answers_check(variable: str, key: str, correct: Any, explain: str = "") -> Make:
     """A multiple-choice / short-answer question: ``variable[key]`` must equal ``correct`` (case-insensitive)."""
 

@@ -13,8 +13,15 @@ networks have seen. PPO then learned to carry the hammer's face to 4 mm from the
 never striking (4 of 5 training runs, 0.6M-1.5M steps); with the start depth varied it strikes within
 0.2M-0.3M steps.
 
-``expert_policy`` (grasp, lift, hit) and ``pushing_policy`` (shove the hammer along the table: the reward
-hack) are scripted baselines to evaluate any weighting with ``evaluate_hammer`` before training.
+The hand starts open and low (``HAND_START_HEIGHT``), its pads either side of the handle: closing it grasps
+the hammer, and moving it along +x pushes the hammer with the rear pad. Started 6 cm above the handle, PPO
+under ``BAD_WEIGHTS`` never found the push (a random bump knocks the hammer off the nail's line, which
+costs ``move``, and the policy learned to keep its hand away: return flat at the untouched hammer's 273,
+2 seeds x 1M steps), so the reward hack this env exists to show was never learned; from the straddle it is
+learned within 150k steps, and the good weights still drive the nail.
+
+``expert_policy`` (grasp, lift, hit) and ``pushing_policy`` (shove the hammer along the table with the open
+hand: the reward hack) are scripted baselines to evaluate any weighting with ``evaluate_hammer`` before training.
 
 The reward is a weighted sum of seven named terms (:mod:`rlkit.envs.hammer_rewards`); the weights are a
 dict given to the env, and so are the term functions (``reward_fns``: notebook 08's, by default the
@@ -94,7 +101,7 @@ HAMMER_JITTER = 0.02
 HAND_JITTER = 0.01
 NAIL_JITTER = 0.015
 NAIL_START_DEPTH = 0.01  # m: the nail starts driven in 0 .. this (so its depth and x vary before any blow)
-HAND_START_HEIGHT = 0.06  # m above the table (the handle's centre is at 0.0125)
+HAND_START_HEIGHT = 0.02  # m above the table: the open pads straddle the handle (its centre is at 0.0125)
 LIFTED = 0.01  # m: the hammer counts as off the table this much above its resting height
 
 
@@ -401,17 +408,12 @@ def expert_policy(obs: np.ndarray) -> np.ndarray:
 
 
 def pushing_policy(obs: np.ndarray) -> np.ndarray:
-    """A scripted reward hacker: never grasps; closes its fingers into a fist, comes down behind the handle
-    and shoves the hammer along the table until its head is under the nail at the block. Earns most of
-    ``move`` and never drives the nail."""
+    """A scripted reward hacker: never grasps; keeps the hand open and low, so that its rear pad pushes the
+    handle, and shoves the hammer along the table until its head is under the nail at the block, steering it
+    onto the nail's line. Earns most of ``move`` and never drives the nail."""
     o = np.asarray(obs, dtype=np.float64)
-    grip, handle, face, nail = o[0:3], o[7:10], o[14:17], o[20:23]
-    action = np.array([0.0, 0.0, 0.0, 1.0])  # fingers closed
-    behind = np.array([handle[0] - 0.035, handle[1], 0.015])
-    if grip[2] > 0.025 and abs(grip[0] - behind[0]) > 0.005:  # go over the point behind the handle
-        action[:3] = _toward(np.array([behind[0], behind[1], 0.06]), grip)
-    elif grip[2] > 0.025:  # then down
-        action[:3] = _toward(behind, grip)
-    else:  # push along +x, steering the head onto the nail's line
-        action[:3] = _toward(grip + np.array([0.05, nail[1] - face[1], 0.015 - grip[2]]), grip)
+    grip, face, nail = o[0:3], o[14:17], o[20:23]
+    action = np.zeros(4)
+    action[:3] = _toward(grip + np.array([0.05, nail[1] - face[1], 0.02 - grip[2]]), grip)
+    action[3] = -1.0  # fingers open: the handle is pushed, never pinched
     return action.astype(np.float32)

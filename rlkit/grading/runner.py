@@ -97,10 +97,16 @@ def list_submissions(folder: Path) -> list[Path]:
 
 
 def release_rlkit(dest: Path) -> Path:
-    """A copy of rlkit as students have it (no hidden checks, no reference solutions), for the kernels."""
+    """A copy of rlkit as students have it (no hidden checks, no reference solutions), for the kernels, and
+    the IPython startup file (under ``dest/ipython``, the kernels' IPYTHONDIR) that keeps every rlkit import
+    on that copy (:mod:`rlkit.grading.student_imports`)."""
     from rlkit.course.release import copy_student_rlkit
+    from rlkit.grading.student_imports import startup_source
 
     copy_student_rlkit(dest / "rlkit")
+    startup = dest / "ipython" / "profile_default" / "startup"
+    startup.mkdir(parents=True, exist_ok=True)
+    (startup / "00-student-rlkit.py").write_text(startup_source(dest.resolve()), encoding="utf-8")
     return dest
 
 
@@ -173,7 +179,8 @@ class Grader:
         lib = str(self._student_lib)
         return {"RLKIT_BUDGET": self.options.budget, "NBGRADER_EXECUTION": "autograde", "MPLBACKEND": "Agg",
                 "RLKIT_PROGRESS": "0", "PYTHONPATH": lib, "RLKIT_STRICT_CHECKS": "0",
-                "OMP_NUM_THREADS": "1", "RLKIT_DATA": str(data_dir()), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+                "OMP_NUM_THREADS": "1", "RLKIT_DATA": str(data_dir()), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+                "IPYTHONDIR": str(self._student_lib / "ipython")}
 
     def _run_cells(self, kernel: GradingKernel, cells: list[tuple[str | None, str]], skip: set[int],
                    deadline: float) -> dict[int, CellResult]:

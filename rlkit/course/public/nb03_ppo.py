@@ -262,6 +262,19 @@ QUESTIONS = ("q1", "q2", "q3", "q4")
 _make_answered = answers_form_check("DIAGNOSES", {q: DIAGNOSES for q in QUESTIONS}, "healthy")
 
 
+def your_ppo_checks(exercise: str) -> list[Check]:
+    """This notebook's public checks of the three PPO pieces, one point each, for a later notebook's "your PPO
+    from notebook 03" exercise."""
+    return [
+        Check(exercise, "clipped_surrogate_loss", 1, _make_surrogate,
+              hint="paste your clipped_surrogate_loss from notebook 03 (its exercise 1)."),
+        Check(exercise, "value_loss", 1, _make_value_loss,
+              hint="paste your value_loss from notebook 03 (its exercise 2)."),
+        Check(exercise, "advantages_and_returns", 1, _make_gae,
+              hint="paste your fixed advantages_and_returns from notebook 03 (its exercise 3)."),
+    ]
+
+
 SUITE = Suite("03_ppo", [
     Check("ex1_clipped_surrogate", "clipped_surrogate_loss", 5, _make_surrogate,
           hint="r = exp(log_prob - old_log_prob); loss = -mean(min(r A, clamp(r, 1-eps, 1+eps) A)); "

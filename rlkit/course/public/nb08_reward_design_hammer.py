@@ -15,6 +15,7 @@ import numpy as np
 
 from rlkit.budget import Budget
 from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, answers_form_check, as_array, describe
+from rlkit.course.public import nb03_ppo
 
 HELPERS = "__import__('rlkit.course.public.nb08_reward_design_hammer', fromlist=['call_terms'])"
 ENV_ID = "rlkit/Hammer-v0"
@@ -183,7 +184,7 @@ def _make_weights(rng: np.random.Generator, budget: Budget):
     return [form, probe], verify
 
 
-# ---------------------------------------------------------------- ex4: PPO drives the nail (a short run here)
+# ---------------------------------------------------------------- ex5: PPO drives the nail (a short run here)
 
 TRAIN_PROBE = (f"run_hammer(WEIGHTS, {HELPERS}.hammer_config(inputs['steps'], inputs['seed']), progress=False, "
                f"eval_fn={HELPERS}.success_eval_fn(REWARD_FNS, WEIGHTS)).export()")
@@ -204,7 +205,7 @@ def _make_training(rng: np.random.Generator, budget: Budget):
     return [Probe(TRAIN_PROBE, {"steps": steps, "seed": 0})], verify
 
 
-# ---------------------------------------------------------------- ex5: reward hacking, diagnosed
+# ---------------------------------------------------------------- ex6: reward hacking, diagnosed
 
 HACKING_CHOICES: dict[str, tuple[str, ...]] = {
     "q1": ("align", "grasp", "lift", "move", "overshoot", "slow", "redundant"),
@@ -231,9 +232,10 @@ SUITE = Suite("08_reward_design_hammer", [
     Check("ex3_weights", "weights", 2, _make_weights,
           hint="hammering (the scripted expert) must earn clearly more than shoving (the pusher): "
                "compare the two tables above the cell."),
-    Check("ex4_run_hammer", "ppo_hammer", 5, _make_training, kind="training",
+    *nb03_ppo.your_ppo_checks("ex4_your_ppo"),
+    Check("ex5_run_hammer", "ppo_hammer", 5, _make_training, kind="training",
           hint="return train_ppo(ENV_ID, config, env_kwargs={'reward_fns': REWARD_FNS, 'weights': weights}, "
-               "**kwargs)."),
-    Check("ex5_hacking", "answered", 4, _make_answered,
+               "**PPO_PIECES, **kwargs)."),
+    Check("ex6_hacking", "answered", 4, _make_answered,
           hint="each answer is one of the choices listed with its question, as a string."),
 ])

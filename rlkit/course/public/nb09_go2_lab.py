@@ -172,13 +172,6 @@ def weights_verdict(weights: Mapping[str, float]) -> Outcome:
     return Outcome.passed("tracks, lifts the feet, no alive bonus")
 
 
-# ---------------------------------------------------------------- ex1: your PPO from notebook 03
-
-# the same hand-derived cases as notebook 03's self-checks
-_make_surrogate = nb03_ppo._make_surrogate
-_make_value_loss = nb03_ppo._make_value_loss
-_make_gae = nb03_ppo._make_gae
-
 # ---------------------------------------------------------------- ex2: the observation on a hand-built state
 
 
@@ -359,12 +352,7 @@ TERM_HINTS = {
 }
 
 SUITE = Suite("09_go2_lab", [
-    Check("ex1_your_ppo", "clipped_surrogate_loss", 1, _make_surrogate,
-          hint="paste your clipped_surrogate_loss from notebook 03 (its exercise 1)."),
-    Check("ex1_your_ppo", "value_loss", 1, _make_value_loss,
-          hint="paste your value_loss from notebook 03 (its exercise 2)."),
-    Check("ex1_your_ppo", "advantages_and_returns", 1, _make_gae,
-          hint="paste your fixed advantages_and_returns from notebook 03 (its exercise 3)."),
+    *nb03_ppo.your_ppo_checks("ex1_your_ppo"),
     Check("ex2_observation", "observation", 3, _make_observation,
           hint="np.concatenate([state.base_lin_vel, ..., state.action], axis=1) in the table's order; joint "
                "positions relative to state.default_pose."),

@@ -21,6 +21,7 @@ from rlkit.course.exercise import (
     Probe,
     ProbeResult,
     Suite,
+    all_of,
     answers_check,
     as_array,
     exported_policy,
@@ -330,6 +331,17 @@ DIAGNOSES = {  # question -> (answer, why)
     "q4": ("healthy", "KL around 0.01, a clip fraction of 0.05-0.2, slowly falling entropy and a rising explained "
                       "variance are what a PPO run that learns looks like."),
 }
+
+def your_ppo_checks(exercise: str) -> list[Check]:
+    """This notebook's hidden checks of the three PPO pieces, one point each, for a later notebook's "your PPO
+    from notebook 03" exercise (08 and 09 train with the student's own functions)."""
+    return [
+        Check(exercise, "ppo_surrogate", 1, all_of(_make_surrogate("loss"), _make_surrogate("gradient"),
+                                                   _make_surrogate("diagnostics"))),
+        Check(exercise, "ppo_value_loss", 1, all_of(_make_value_loss(clipped=False), _make_value_loss(clipped=True))),
+        Check(exercise, "ppo_gae", 1, all_of(_make_gae("time_limit"), _make_gae("random")), timeout_s=60),
+    ]
+
 
 SUITE = Suite("03_ppo", [
     Check("ex1_clipped_surrogate", "surrogate_loss", 2, _make_surrogate("loss")),

@@ -3,7 +3,7 @@
 Each reward term is compared, on inputs from the grader's generator, with the reference implementation
 (``rlkit.algos.hammer_rewards``, instructor-only too): random values over every branch and clip of its
 formula, and the arguments the env really passes in random and scripted episodes. The weights are judged
-with the reference terms, so a wrong term costs its own point only. The training check trains PPO on the
+here with the reference terms, so a wrong term costs its own point only. The training check trains PPO on the
 student's terms and weights in the student's kernel, then measures here, on the grader's own start states,
 how often each policy drives the nail: success is the nail's depth, whatever the reward said.
 """
@@ -28,13 +28,14 @@ from rlkit.course.exercise import (
     seeds_training_check,
 )
 from rlkit.course.public.nb08_reward_design_hammer import (
-    HELPERS,
     TERM_FUNCTIONS,
     TRAIN_PROBE,
+    scripted_returns,
     terms_probe,
     weights_problem,
     weights_verdict,
 )
+from rlkit.grading.hidden import nb03_ppo as ppo_checks
 
 # ---------------------------------------------------------------- ex1, ex2: the terms on random states
 
@@ -136,18 +137,20 @@ def _make_term(term: str):
 
 def _make_weights(rng: np.random.Generator, budget: Budget):
     seeds = [int(s) for s in rng.integers(10**6, 10**7, size=4)]
-    # None: the env's own (reference) terms, so that a wrong term is not counted twice
-    probe = Probe(f"{HELPERS}.scripted_returns(None, WEIGHTS, inputs['seeds'])", {"seeds": seeds})
-    form = Probe("WEIGHTS")
 
     def verify(results: list[ProbeResult]) -> Outcome:
-        problem = weights_problem(results[0].value)
-        return Outcome.failed(problem) if problem else weights_verdict(results[1].value)
+        weights = results[0].value
+        problem = weights_problem(weights)
+        if problem:
+            return Outcome.failed(problem)
+        # here, with the reference terms (None: the env's own), so that a wrong term is not counted twice;
+        # the student's kernel has only the student edition of rlkit, without them
+        return weights_verdict(scripted_returns(None, weights, seeds))
 
-    return [form, probe], verify
+    return [Probe("WEIGHTS")], verify
 
 
-# ---------------------------------------------------------------- ex4: PPO on the student's reward drives the nail
+# ---------------------------------------------------------------- ex5: PPO on the student's reward drives the nail
 
 SUCCESS_THRESHOLD = 0.5  # share of the grader's start states on which the nail ends driven in
 N_EVAL = 10
@@ -183,7 +186,7 @@ _make_training = seeds_training_check(
     y_label="success rate")
 
 
-# ---------------------------------------------------------------- ex5: reward hacking, diagnosed
+# ---------------------------------------------------------------- ex6: reward hacking, diagnosed
 
 HACKING = {  # question -> (answer, why)
     "q1": ("move", "with BAD_WEIGHTS move weighs 10 and every other term 0.1 or 0: horizontal progress of the head "
@@ -198,6 +201,7 @@ HACKING = {  # question -> (answer, why)
 SUITE = Suite("08_reward_design_hammer", [
     *[Check(cell, name, 1, _make_term(term), timeout_s=60) for term, (name, cell) in TERM_FUNCTIONS.items()],
     Check("ex3_weights", "weights", 2, _make_weights, timeout_s=60),
-    Check("ex4_run_hammer", "ppo_hammer", 5, _make_training, kind="training", timeout_s=600),
-    *[Check("ex5_hacking", q, 1, answers_check("HACKING", q, a, why)) for q, (a, why) in HACKING.items()],
+    *ppo_checks.your_ppo_checks("ex4_your_ppo"),
+    Check("ex5_run_hammer", "ppo_hammer", 5, _make_training, kind="training", timeout_s=600),
+    *[Check("ex6_hacking", q, 1, answers_check("HACKING", q, a, why)) for q, (a, why) in HACKING.items()],
 ])

@@ -42,30 +42,6 @@ from rlkit.course.public.nb09_go2_lab import (
 )
 from rlkit.grading.hidden import nb03_ppo as ppo_checks
 
-# ---------------------------------------------------------------- ex1: the PPO pieces, notebook 03's hidden checks
-
-
-def _all_of(*makes: Make) -> Make:
-    """One check that passes when every one of ``makes`` passes (their probes run one after the other)."""
-
-    def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
-        parts = [m(rng, budget) for m in makes]
-
-        def verify(results: list[ProbeResult]) -> Outcome:
-            start, messages = 0, []
-            for probes, part_verify in parts:
-                outcome = part_verify(results[start:start + len(probes)])
-                start += len(probes)
-                if outcome.score < 1.0:
-                    return outcome
-                messages.append(outcome.message)
-            return Outcome.passed("; ".join(messages))
-
-        return [p for probes, _ in parts for p in probes], verify
-
-    return make
-
-
 # ---------------------------------------------------------------- the states the checks use
 
 
@@ -249,13 +225,7 @@ HACKING = {  # question -> (answer, why)
 }
 
 SUITE = Suite("09_go2_lab", [
-    Check("ex1_your_ppo", "ppo_surrogate", 1, _all_of(ppo_checks._make_surrogate("loss"),
-                                                      ppo_checks._make_surrogate("gradient"),
-                                                      ppo_checks._make_surrogate("diagnostics"))),
-    Check("ex1_your_ppo", "ppo_value_loss", 1, _all_of(ppo_checks._make_value_loss(clipped=False),
-                                                       ppo_checks._make_value_loss(clipped=True))),
-    Check("ex1_your_ppo", "ppo_gae", 1, _all_of(ppo_checks._make_gae("time_limit"), ppo_checks._make_gae("random")),
-          timeout_s=60),
+    *ppo_checks.your_ppo_checks("ex1_your_ppo"),
     Check("ex2_observation", "observation_rollout", 2, _make_observation("rollout"), timeout_s=60),
     Check("ex2_observation", "observation_random", 1, _make_observation("random")),
     Check("ex3_tracking_terms", "tracking_lin_vel", 1, _make_term("tracking_lin_vel"), timeout_s=60),
