@@ -86,7 +86,7 @@ def start_stage_from(checkpoint: str | Path, directory: str | Path) -> Path:
     """Copy ``checkpoint`` into ``directory`` under the checkpointer's name, marked not finished, so a run given
     that directory resumes from it as the next stage of a curriculum (same nets, normalizers, RNG and history),
     also when the checkpoint is the final one of a run that ended."""
-    payload = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    payload = _read(Path(checkpoint))  # weights only, and a clear error for a missing or foreign file
     payload["extra"] = {**payload.get("extra", {}), "finished": False}
     path = checkpoint_path(Path(directory), int(payload["step"]))
     path.parent.mkdir(parents=True, exist_ok=True)

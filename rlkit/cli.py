@@ -119,6 +119,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _go2_train(args: argparse.Namespace) -> int:
+    from rlkit.checkpoint import CheckpointError
     from rlkit.locomotion import train_go2_reference
 
     try:
@@ -126,7 +127,7 @@ def _go2_train(args: argparse.Namespace) -> int:
                             eval_every=args.eval_every, checkpoint_dir=args.checkpoint_dir,
                             reward_changes={k: float(v) for k, v in _parse_sets(args.weight).items()},
                             init_checkpoint=args.init_checkpoint, init_note=args.init_note)
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, CheckpointError) as exc:  # e.g. an --init-checkpoint that is not there
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
     return 0

@@ -332,6 +332,7 @@ DIAGNOSES = {  # question -> (answer, why)
                       "variance are what a PPO run that learns looks like."),
 }
 
+
 def your_ppo_checks(exercise: str) -> list[Check]:
     """This notebook's hidden checks of the three PPO pieces, one point each, for a later notebook's "your PPO
     from notebook 03" exercise (08 and 09 train with the student's own functions)."""
