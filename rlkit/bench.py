@@ -139,10 +139,12 @@ def go2_throughput(**kwargs: Any) -> dict[str, Any]:
 
 
 def go2_training(steps: int = 307_200, rounds: int = 2, commands: str = "forward", seed: int = 0,
-                 log: Callable[[str], None] = print) -> dict[str, Any]:
+                 log: Callable[[str], None] = print, **env_fns: Any) -> dict[str, Any]:
     """PPO training steps/s on the Go2 (``rlkit.locomotion.GO2_PPO``: 256 robots) against the same env's raw
     rate under random actions, alternating in one process; prints medians, the fraction of the raw rate that
-    training reaches, and where training time goes."""
+    training reaches, and where training time goes. ``env_fns``: ``observation_fn`` and ``reward_fns`` for
+    the env (``rlkit bench`` turns the switch ``RLKIT_REFERENCE_ANSWERS`` on: the answer key's, see
+    :mod:`rlkit.resolve`)."""
     from rlkit.envs.go2 import Go2VecEnv, go2_config
     from rlkit.locomotion import GO2_PPO, train_go2
 
@@ -150,10 +152,10 @@ def go2_training(steps: int = 307_200, rounds: int = 2, commands: str = "forward
     env_cfg = go2_config("legged_gym", commands)
     train_rates, raw_rates, timings = [], [], []
     for _ in range(rounds):
-        result, _ = train_go2(commands, config=cfg, progress=False)
+        result, _ = train_go2(commands, config=cfg, progress=False, **env_fns)
         train_rates.append(result.steps_per_s)
         timings.append(result.timings)
-        env = Go2VecEnv(cfg.num_envs, env_cfg, seed=seed)
+        env = Go2VecEnv(cfg.num_envs, env_cfg, seed=seed, **env_fns)
         env.reset(seed=seed)
         actions = np.random.default_rng(seed).uniform(-1, 1, (16, cfg.num_envs, 12))
         calls = max(steps // cfg.num_envs // 4, 1)

@@ -17,33 +17,36 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from rlkit.timings import load_record, recorded_minutes
+
 BUDGET_NAMES = ("smoke", "grade", "full")
 DEFAULT_BUDGET = "full"
 
-# notebook -> budget -> parameters. Every notebook lists the same keys in all three budgets.
+# notebook -> budget -> parameters. Every notebook lists the same keys in all three budgets. Each budget's
+# `minutes` (what the setup cells print) is not written here: it is the notebook's wall time measured under that
+# budget, read from data/timings.json (`rlkit course time`), None where it is not yet measured.
 SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
     "00_setup": {
-        "smoke": {"video_steps": 20, "minutes": 0.5},
-        "grade": {"video_steps": 20, "minutes": 0.5},
-        "full": {"video_steps": 200, "minutes": 1},
+        "smoke": {"video_steps": 20},
+        "grade": {"video_steps": 20},
+        "full": {"video_steps": 200},
     },
     "01_spinning_up_concepts": {
         # rs_*: random-search training (the grader trains rs_seeds); demo_*: the notebook's own runs
-        "smoke": {"mc_sizes": (10, 30), "rs_iterations": 3, "rs_seeds": (0,), "demo_seeds": (0,), "minutes": 1},
-        "grade": {"mc_sizes": (10, 30), "rs_iterations": 40, "rs_seeds": (0, 1, 2), "demo_seeds": (0,),
-                  "minutes": 2},
+        "smoke": {"mc_sizes": (10, 30), "rs_iterations": 3, "rs_seeds": (0,), "demo_seeds": (0,)},
+        "grade": {"mc_sizes": (10, 30), "rs_iterations": 40, "rs_seeds": (0, 1, 2), "demo_seeds": (0,)},
         "full": {"mc_sizes": (10, 30, 100, 300, 1000), "rs_iterations": 60, "rs_seeds": (0, 1, 2, 3, 4),
-                 "demo_seeds": (0, 1, 2, 3, 4), "minutes": 3},
+                 "demo_seeds": (0, 1, 2, 3, 4)},
     },
     "02_policy_gradient": {
         # train_*: the graded REINFORCE check (CartPole-v1, stops at 500); demo_seeds: the notebook's own runs
         # (CartPole and the GAE comparison); gae_*: the lambda comparison; pendulum_*: the continuous demo
         "smoke": {"train_steps": 4_000, "train_seeds": (0,), "demo_seeds": (0,), "pendulum_steps": 2_000,
-                  "gae_lambdas": (0.0, 1.0), "gae_steps": 2_000, "minutes": 1},
+                  "gae_lambdas": (0.0, 1.0), "gae_steps": 2_000},
         "grade": {"train_steps": 100_000, "train_seeds": (0, 1, 2), "demo_seeds": (0,), "pendulum_steps": 2_000,
-                  "gae_lambdas": (0.0, 1.0), "gae_steps": 2_000, "minutes": 3},
+                  "gae_lambdas": (0.0, 1.0), "gae_steps": 2_000},
         "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2),
-                 "pendulum_steps": 200_000, "gae_lambdas": (0.0, 0.9, 0.97, 1.0), "gae_steps": 100_000, "minutes": 4},
+                 "pendulum_steps": 200_000, "gae_lambdas": (0.0, 0.9, 0.97, 1.0), "gae_steps": 100_000},
     },
     "03_ppo": {
         # train_*: the graded PPO check (InvertedPendulum-v5, stops at 1000); demo_seeds: the notebook's own
@@ -51,22 +54,22 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         # each Pendulum / HalfCheetah diagnostics run; cheetah_steps: the HalfCheetah run; eval_episodes: per
         # evaluation in the notebook's own runs (the presets' 10 in full)
         "smoke": {"train_steps": 4_096, "train_seeds": (0,), "demo_seeds": (0,), "diagnostic_steps": 4_096,
-                  "cheetah_steps": 4_096, "eval_episodes": 2, "minutes": 1},
+                  "cheetah_steps": 4_096, "eval_episodes": 2},
         "grade": {"train_steps": 100_000, "train_seeds": (0, 1, 2), "demo_seeds": (), "diagnostic_steps": 2_048,
-                  "cheetah_steps": 2_048, "eval_episodes": 1, "minutes": 3},
+                  "cheetah_steps": 2_048, "eval_episodes": 1},
         "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2),
-                 "diagnostic_steps": 150_000, "cheetah_steps": 1_000_000, "eval_episodes": 10, "minutes": 15},
+                 "diagnostic_steps": 150_000, "cheetah_steps": 1_000_000, "eval_episodes": 10},
     },
     "08_reward_design_hammer": {
         # train_*: the graded PPO check on the student's terms and weights (rlkit/Hammer-v0 preset; success is
         # measured by the grader); demo_*: the notebook's good-vs-bad runs (none while grading: the grader
         # trains train_seeds itself); eval_every: their evaluations; video_steps: the trained episode's video
-        "smoke": {"train_steps": 4_096, "train_seeds": (0,), "demo_steps": 4_096, "demo_seeds": (0,),
-                  "eval_every": 2_048, "video_steps": 10, "minutes": 1},
-        "grade": {"train_steps": 300_000, "train_seeds": (0, 1, 2), "demo_steps": 2_048, "demo_seeds": (),
-                  "eval_every": 2_048, "video_steps": 10, "minutes": 6},
-        "full": {"train_steps": 300_000, "train_seeds": (0, 1, 2), "demo_steps": 1_000_000, "demo_seeds": (0,),
-                 "eval_every": 50_000, "video_steps": 100, "minutes": 15},
+        "smoke": {"train_steps": 4_096, "train_seeds": (0,), "train_eval_every": 2_048, "demo_steps": 4_096,
+                  "demo_seeds": (0,), "eval_every": 2_048, "video_steps": 10},
+        "grade": {"train_steps": 200_000, "train_seeds": (0, 1), "train_eval_every": 25_000, "demo_steps": 2_048,
+                  "demo_seeds": (), "eval_every": 2_048, "video_steps": 10},
+        "full": {"train_steps": 200_000, "train_seeds": (0, 1), "train_eval_every": 25_000,
+                 "demo_steps": 1_000_000, "demo_seeds": (0,), "eval_every": 50_000, "video_steps": 100},
     },
     "09_go2_lab": {
         # train_*: the graded forward-walking check (the grader trains train_seeds with the student's
@@ -74,15 +77,32 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         # forward run on the dashboard (none while grading); eval_seconds: the notebook's evaluations of the
         # pretrained joystick policy and of that run; video_seconds: per command of the video; lessons and
         # lesson_steps: the reward-hacking runs the notebook redoes (the reference results come from data/)
-        "smoke": {"train_steps": 12_288, "train_seeds": (0,), "forward_steps": 12_288, "eval_seconds": 1.5,
-                  "video_seconds": 0.2, "lessons": ("no_air_time",), "lesson_steps": 12_288, "minutes": 2},
-        "grade": {"train_steps": 1_500_000, "train_seeds": (0, 1), "forward_steps": 0, "eval_seconds": 2.0,
-                  "video_seconds": 0.2, "lessons": (), "lesson_steps": 0, "minutes": 6},
-        "full": {"train_steps": 1_500_000, "train_seeds": (0, 1), "forward_steps": 3_000_000, "eval_seconds": 20.0,
+        "smoke": {"train_steps": 12_288, "train_seeds": (0,), "train_eval_every": 6_144, "forward_steps": 12_288,
+                  "eval_seconds": 1.5,
+                  "video_seconds": 0.2, "lessons": ("no_air_time",), "lesson_steps": 12_288},
+        "grade": {"train_steps": 1_200_000, "train_seeds": (0, 1), "train_eval_every": 200_000, "forward_steps": 0,
+                  "eval_seconds": 2.0,
+                  "video_seconds": 0.2, "lessons": (), "lesson_steps": 0},
+        "full": {"train_steps": 1_200_000, "train_seeds": (0, 1), "train_eval_every": 200_000,
+                 "forward_steps": 3_000_000, "eval_seconds": 20.0,
                  "video_seconds": 3.0, "lessons": ("baseline", "no_air_time", "small_commands", "wide_sigma",
-                                                   "alive_bonus"), "lesson_steps": 2_000_000, "minutes": 20},
+                                                   "alive_bonus"), "lesson_steps": 2_000_000},
     },
 }
+
+
+def _measured_minutes() -> None:
+    """Set every budget's ``minutes`` from data/timings.json (None: not yet measured, or no readable record)."""
+    try:
+        record = load_record()
+    except (OSError, ValueError):
+        record = {"runs": {}}
+    for notebook, budgets in SETTINGS.items():
+        for name, params in budgets.items():
+            params["minutes"] = recorded_minutes(notebook, name, record)
+
+
+_measured_minutes()
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,31 @@
-"""The `rlkit` command: doctor, course build/release/reference, curves, bench, grade."""
+"""The `rlkit` command: doctor, course build/release/reference, curves, bench, grade.
+
+The instructor-side commands that train or evaluate with the reference answers (``course reference``,
+``curves``, ``bench``, ``go2 train|eval|lessons``) turn the switch ``RLKIT_REFERENCE_ANSWERS`` on for their
+process and the workers it starts (see :mod:`rlkit.resolve`); without the answer key they fail and say so.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+
+
+def _reference_answers(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """``func`` run with the switch on: what it trains or evaluates without a function takes the answer key's."""
+    import functools
+
+    @functools.wraps(func)
+    def run(args: argparse.Namespace) -> int:
+        from rlkit.resolve import use_reference_answers
+
+        with use_reference_answers():
+            return func(args)
+
+    return run
 
 
 def _doctor(args: argparse.Namespace) -> int:
@@ -16,10 +36,10 @@ def _doctor(args: argparse.Namespace) -> int:
 
 def _course_build(args: argparse.Namespace) -> int:
     from rlkit.course.build import build
-    from rlkit.course.notebook import NotebookError
+    from rlkit.course.notebook import REPO_ROOT, NotebookError
 
-    try:
-        report = build(check=args.check)
+    try:  # the README's stated times (its course table) are rendered and checked with the notebooks'
+        report = build(check=args.check, texts=[REPO_ROOT / "README.md"], refresh=not args.check)
     except NotebookError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -27,7 +47,8 @@ def _course_build(args: argparse.Namespace) -> int:
         print(f"error: {problem}", file=sys.stderr)
     if args.check:
         if not report.problems:
-            print("notebooks/ is up to date with solutions/ and holds no solution text.")
+            print("notebooks/ is up to date with solutions/ and holds no solution text; every stated time "
+                  "matches data/timings.json.")
     else:
         for path in report.written:
             print(f"wrote {path}")
@@ -56,23 +77,65 @@ def _course_reference(args: argparse.Namespace) -> int:
     return 0
 
 
+def _course_time(args: argparse.Namespace) -> int:
+    from rlkit.course.timing import time_course
+
+    try:
+        failures = time_course(args.notebooks, args.budget, cell_timeout=args.cell_timeout)
+    except KeyError as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    if not failures:
+        print("recorded in data/timings.json; now run `rlkit course build` to restate the times from it.")
+    return 1 if failures else 0
+
+
+def _grade_collect(out: Path) -> int:
+    """`rlkit grade collect DIR/`: grades.csv and the class summary from the results on disk."""
+    from rlkit.grading.summary import collect, load_records
+
+    try:
+        written = collect(out)
+    except FileNotFoundError as exc:
+        print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    print(f"collected {len(load_records(out))} students from {out}: wrote " + ", ".join(p.name for p in written))
+    return 0
+
+
 def _grade(args: argparse.Namespace) -> int:
+    from rlkit.grading.batch import parse_shard
     from rlkit.grading.runner import GradeOptions, grade_all
 
+    if args.assignment == "collect":  # `rlkit grade collect DIR/`
+        if args.out and Path(args.out) != Path(args.submissions):
+            print("error: rlkit grade collect takes the results folder once: rlkit grade collect DIR/",
+                  file=sys.stderr)
+            return 2
+        return _grade_collect(Path(args.submissions))
+    if not args.out:
+        print("error: rlkit grade needs --out DIR/ (where results, grades.csv and summary.html go)", file=sys.stderr)
+        return 2
+    try:
+        shard = parse_shard(args.shard) if args.shard is not None else None
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     options = GradeOptions(budget=args.budget, jobs=args.jobs, cell_timeout_s=args.cell_timeout,
                            test_timeout_s=args.test_timeout, submission_timeout_s=args.submission_timeout,
                            memory_mb=args.memory_mb, force=args.force, seed=args.seed)
     submissions = Path(args.submissions)
     try:
         t0 = time.monotonic()
-        print(f"grading {args.assignment} from {submissions} into {args.out} (budget {args.budget}, -j {args.jobs})")
-        records = grade_all(args.assignment, submissions, Path(args.out), options)
+        print(f"grading {args.assignment} from {submissions} into {args.out} (budget {args.budget}, -j {args.jobs}"
+              + (f", shard {shard}" if shard else "") + ")")
+        records = grade_all(args.assignment, submissions, Path(args.out), options, shard=shard)
     except (FileNotFoundError, KeyError) as exc:
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
     graded = sum(1 for r in records if r["status"] not in ("grader_error",))
-    print(f"done: {graded}/{len(records)} submissions graded in {time.monotonic() - t0:.0f} s; "
-          f"see {Path(args.out) / 'grades.csv'}")
+    where = "" if shard else f"; see {Path(args.out) / 'grades.csv'} and {Path(args.out) / 'summary.html'}"
+    print(f"done: {graded}/{len(records)} submissions graded in {time.monotonic() - t0:.0f} s{where}")
     return 0 if graded == len(records) else 1
 
 
@@ -167,13 +230,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = csub.add_parser("build", help="write notebooks/ (student versions) from solutions/")
     p.add_argument("--check", action="store_true", help="fail if notebooks/ is stale or holds solution text")
     p.set_defaults(func=_course_build)
+    p = csub.add_parser("time", help="run the solution notebooks (as nbval does) and record their wall times, per "
+                        "notebook and per section, in data/timings.json")
+    p.add_argument("notebooks", nargs="*", metavar="NOTEBOOK", help="e.g. 03_ppo or 03 (default: every notebook)")
+    p.add_argument("--budget", nargs="+", default=["smoke", "grade", "full"],
+                   choices=("smoke", "grade", "full", "graded"),
+                   help="the budgets to time, one run each (default: the three budgets); 'graded' times grading the "
+                        "solution as one submission (rlkit grade -j 1, training checks included)")
+    p.add_argument("--cell-timeout", type=float, default=None, help="seconds per cell (default: none)")
+    p.set_defaults(func=_course_time)
     p = csub.add_parser("release", help="write the student bundle")
     p.add_argument("out", help="an empty or new folder")
     p.set_defaults(func=_course_release)
     p = csub.add_parser("reference", help="regenerate data/ reference curves by grading the solutions")
     p.add_argument("assignment")
     p.add_argument("--budget", default="full")
-    p.set_defaults(func=_course_reference)
+    p.set_defaults(func=_reference_answers(_course_reference))
 
     p = sub.add_parser("curves", help="train a preset over seeds and write its reference curve to data/")
     p.add_argument("algo", choices=("vpg", "ppo"))
@@ -181,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("-j", "--jobs", type=int, default=1, help="seeds trained in parallel processes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
-    p.set_defaults(func=_curves)
+    p.set_defaults(func=_reference_answers(_curves))
 
     p = sub.add_parser("bench", help="throughput benchmarks, printed as ratios within one run")
     p.add_argument("what", choices=("ppo-vs-sb3", "go2", "go2-ppo"))
@@ -190,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None, help="env steps per round and contender "
                    "(default 100,000; go2: 51,200 per variant; go2-ppo: 307,200)")
     p.add_argument("--rounds", type=int, default=3, help="alternating rounds (medians are reported)")
-    p.set_defaults(func=_bench)
+    p.set_defaults(func=_reference_answers(_bench))
 
     go2 = sub.add_parser("go2", help="train the Go2 walking policies shipped in data/go2")
     gsub = go2.add_subparsers(dest="go2_command", required=True)
@@ -208,23 +280,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-checkpoint", default=None, help="start from this checkpoint of an earlier run (a "
                    "curriculum stage: same nets, normalizers and history, this run's reward); needs --checkpoint-dir")
     p.add_argument("--init-note", default="", help="how the --init-checkpoint was made (goes to the provenance)")
-    p.set_defaults(func=_go2_train)
+    p.set_defaults(func=_reference_answers(_go2_train))
     p = gsub.add_parser("eval", help="evaluate a saved Go2 policy on 12 deterministic robots")
     p.add_argument("path", help="e.g. data/go2/joystick_policy.npz")
     p.add_argument("--commands", default="joystick", help="forward or joystick evaluation commands")
     p.add_argument("--seconds", type=float, default=20.0)
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="start-state noise seeds: 12 trials each")
-    p.set_defaults(func=_go2_eval)
+    p.set_defaults(func=_reference_answers(_go2_eval))
     p = gsub.add_parser("lessons", help="train the reward-hacking lessons; write data/go2/lessons.csv")
     p.add_argument("--lessons", nargs="+", default=None, help="default: all of rlkit.locomotion.LESSONS")
     p.add_argument("--steps", type=int, default=2_000_000)
     p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=_go2_lessons)
+    p.set_defaults(func=_reference_answers(_go2_lessons))
 
-    p = sub.add_parser("grade", help="autograde a folder of submissions")
-    p.add_argument("assignment", help="e.g. 01_spinning_up_concepts")
-    p.add_argument("submissions", help="folder with one notebook or one folder per student")
-    p.add_argument("--out", required=True, help="results folder (results JSON + feedback per student, grades.csv)")
+    p = sub.add_parser("grade", help="autograde a folder of submissions (or `rlkit grade collect DIR/`)",
+                       usage="rlkit grade ASSIGNMENT SUBMISSIONS/ --out DIR/ [--shard K/N] [options]\n"
+                             "       rlkit grade collect DIR/",
+                       description="Grade every submission (or the K-th of N shards of the students, for a "
+                       "batch system sharing DIR/), or, with `collect`, write DIR/grades.csv and the class "
+                       "summary (summary_*.csv, summary.html) from the results on disk.")
+    p.add_argument("assignment", help="e.g. 01_spinning_up_concepts; or collect")
+    p.add_argument("submissions", help="folder with one notebook or one folder per student (collect: DIR/)")
+    p.add_argument("--out", default=None, help="results folder (results JSON + feedback per student, grades.csv, "
+                   "summary.html)")
+    p.add_argument("--shard", default=None, metavar="K/N", help="grade only the K-th of N slices of the students "
+                   "(a hash of the student id, stable across machines); then `rlkit grade collect DIR/`")
     p.add_argument("-j", "--jobs", type=int, default=1, help="submissions graded in parallel")
     p.add_argument("--budget", default="grade", choices=("smoke", "grade", "full"))
     p.add_argument("--cell-timeout", type=float, default=300.0, help="seconds per notebook cell")

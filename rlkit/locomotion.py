@@ -7,6 +7,12 @@ evaluation, runs :func:`~rlkit.envs.go2_eval.evaluate_go2` on 12 deterministic r
 tracking errors, falls and foot clearance, not only the shaped return. ``save_go2_policy`` /
 ``load_go2_policy`` store a trained policy as a plain ``.npz`` (weights, normalizer, task config) that
 loads without pickle.
+
+The observation and the five reward terms that notebook 09 asks for (``observation_fn``, ``reward_fns``) are
+arguments of every function here that builds a Go2 env. Left out, they are an error that says which function
+to pass, in every install; the instructor-only answer key (``rlkit.answer_key.go2``) is used only where asked
+for (``"reference"``, or the switch ``RLKIT_REFERENCE_ANSWERS=1`` that ``rlkit go2 train|eval|lessons`` and
+``rlkit bench`` turn on; see :mod:`rlkit.resolve`).
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import torch
 from rlkit.atomic import atomic_open
 from rlkit.envs.go2 import Go2Config, ObservationFn, RewardParams, go2_config
 from rlkit.envs.go2_eval import Go2EvalResult, batch_policy, evaluate_go2
-from rlkit.envs.go2_rewards import REWARD_PRESETS, REWARD_TERMS, reward_weights
+from rlkit.envs.go2_rewards import REWARD_PRESETS, TERM_NAMES, reward_weights
 from rlkit.nets import build_from_spec
 from rlkit.normalizer import RunningMeanStd
 from rlkit.onpolicy.export import export_policy
@@ -123,7 +129,8 @@ def train_go2(
     """Train PPO on Go2 robots following ``commands`` (a ``COMMAND_PRESETS`` name) under ``reward`` (a
     ``REWARD_PRESETS`` name or a weights dict); returns the result and the task config it trained on.
     ``observation_fn(state)`` and ``reward_fns`` ({term name: fn(state, params)}, replacing or adding to
-    the library's terms) are yours to write (notebook 09).
+    the library's terms) are yours to write (notebook 09); left out, an error asks for yours (the answer
+    key's only where asked for, see :mod:`rlkit.resolve`).
 
     The history holds ``eval_return`` and the :func:`go2_metrics` at every evaluation; ``train_kwargs`` go to
     ``train_ppo`` (``logger``, ``dashboard``, ``checkpoint_dir``, ``progress``).
@@ -131,7 +138,7 @@ def train_go2(
     overrides = dict(env_overrides or {})
     if reward_params is not None:
         overrides["reward_params"] = reward_params
-    known = {**REWARD_TERMS, **dict(reward_fns or {})}
+    known = {*TERM_NAMES, *dict(reward_fns or {})}
     env_cfg = go2_config(physics, commands, reward, known_terms=known, **overrides)
     cfg = config or GO2_PPO
     cmds = eval_commands_for(commands) if eval_commands is None else np.asarray(eval_commands).reshape(-1, 3)
@@ -220,12 +227,16 @@ def train_go2_reference(
     init_checkpoint: str | Path | None = None,
     init_note: str = "",
     log: Callable[[str], None] = print,
+    observation_fn: ObservationFn | None = None,
+    reward_fns: Mapping[str, Callable[..., np.ndarray]] | None = None,
 ) -> list[Path]:
     """What ``rlkit go2 train`` runs: train each seed, write ``data/go2/<name>_curve.csv`` (every seed's
     evaluations) and ``data/go2/<name>_policy.npz`` (the first seed's policy), both with provenance.
 
     ``init_checkpoint``: a checkpoint of an earlier stage (e.g. trained with other weights) that the first
     seed resumes from, as the next stage of a curriculum; ``init_note`` says how it was made.
+    ``observation_fn``, ``reward_fns``: as for :func:`train_go2` (the command line turns the switch
+    ``RLKIT_REFERENCE_ANSWERS`` on: the answer key's).
     """
     from rlkit import data
     from rlkit.checkpoint import start_stage_from
@@ -251,7 +262,8 @@ def train_go2_reference(
     for seed in seeds:
         cfg = replace(GO2_PPO, total_steps=steps, eval_every=eval_every, seed=seed)
         ckpt = None if checkpoint_dir is None else Path(checkpoint_dir) / f"seed{seed}"
-        result, env_cfg = train_go2(commands, weights, config=cfg, checkpoint_dir=ckpt, progress=True)
+        result, env_cfg = train_go2(commands, weights, config=cfg, checkpoint_dir=ckpt, progress=True,
+                                    observation_fn=observation_fn, reward_fns=reward_fns)
         h = result.history
         for i, step in enumerate(h["env_steps"]):
             rows.append({"seed": seed, "env_steps": int(step), **{k: h[k][i] for k in h if k != "env_steps"}})
@@ -305,10 +317,11 @@ LESSONS: dict[str, Lesson] = {
         "walks at the command with ~8 cm swings"),
     "no_air_time": Lesson(
         "no feet_air_time term", "forward", {k: w for k, w in _LG.items() if k != "feet_air_time"},
-        ("foot_clearance", "speed_error"), "tracks the speed with a shuffle: ~1 cm of foot lift"),
+        ("foot_clearance", "speed_error"), "a shuffle: ~1 cm of foot lift (and worse tracking, some falls)"),
     "small_commands": Lesson(
         "vx commands in [-1, 1], sigma 0.25, measured at small commands", "x", dict(_LG), ("speed_error",),
-        "the reference for wide_sigma: it walks at 0.1-0.3 m/s too", eval_commands=_SMALL_EVAL),
+        "standing still already pays exp(-c^2 / 0.25) = 0.70-0.96 of the tracking reward at 0.1-0.3 m/s: it "
+        "stands under small commands too (the trap is there at the common default sigma)", eval_commands=_SMALL_EVAL),
     "wide_sigma": Lesson(
         "vx commands in [-1, 1], tracking sigma 1.0, measured at small commands", "x", dict(_LG),
         ("speed_error",), "standing still pays exp(-c^2 / sigma) = 0.91-0.99 of the tracking reward at "
@@ -322,7 +335,11 @@ LESSONS: dict[str, Lesson] = {
 
 def train_lesson(name: str, steps: int = 2_000_000, seed: int = 0, **train_kwargs: Any,
                  ) -> tuple[PPOResult, Go2Config]:
-    """Train one of ``LESSONS`` with ``GO2_PPO`` for ``steps`` (the history holds its go2_metrics)."""
+    """Train one of ``LESSONS`` with ``GO2_PPO`` for ``steps`` (the history holds its go2_metrics).
+
+    ``train_kwargs`` go to :func:`train_go2`: in the student edition pass your ``observation_fn`` and
+    ``reward_fns`` (the lessons' rewards use your tracking and gait terms) and your PPO functions.
+    """
     if name not in LESSONS:
         raise KeyError(f"unknown lesson {name!r}; choose one of {sorted(LESSONS)}")
     lesson = LESSONS[name]
@@ -332,14 +349,15 @@ def train_lesson(name: str, steps: int = 2_000_000, seed: int = 0, **train_kwarg
 
 
 def train_lessons_reference(names: list[str] | None = None, steps: int = 2_000_000, seed: int = 0,
-                            log: Callable[[str], None] = print) -> Path:
-    """What ``rlkit go2 lessons`` runs: every lesson for ``steps``, written to ``data/go2/lessons.csv``."""
+                            log: Callable[[str], None] = print, **train_kwargs: Any) -> Path:
+    """What ``rlkit go2 lessons`` runs: every lesson for ``steps``, written to ``data/go2/lessons.csv``
+    (``train_kwargs``, e.g. ``observation_fn`` and ``reward_fns``, go to :func:`train_lesson`)."""
     from rlkit import data
 
     names = list(LESSONS) if names is None else names
     rows: list[dict[str, Any]] = []
     for name in names:
-        result, _ = train_lesson(name, steps, seed, progress=False)
+        result, _ = train_lesson(name, steps, seed, progress=False, **train_kwargs)
         h = result.history
         for i, step in enumerate(h["env_steps"]):
             rows.append({"lesson": name, "seed": seed, "env_steps": int(step),
@@ -368,11 +386,12 @@ def go2_video_frames(policy: Callable[[np.ndarray], np.ndarray], config: Go2Conf
                      ) -> list[np.ndarray]:
     """Frames of one robot (deterministic ``policy``) walking through ``commands`` in turn, ``seconds_each``
     per command, with the command (green) and measured velocity (red) drawn as arrows; every ``every``-th
-    control step is kept (25 fps at the default 50 Hz)."""
+    control step is kept (25 fps at the default 50 Hz). ``observation_fn``: the observation the policy was
+    trained on (your 48-D ``observation`` in the student edition; see :func:`~rlkit.envs.go2_eval.evaluate_go2`)."""
     from rlkit.envs.go2 import Go2VecEnv
 
     cfg = replace(config, resample_seconds=None, reset_joint_noise=0.0, reset_velocity_noise=0.0, random_yaw=False,
-                  episode_seconds=seconds_each * len(commands) + 1.0, nthread=1)
+                  episode_seconds=seconds_each * len(commands) + 1.0, nthread=1, reward={})  # no reward needed
     env = Go2VecEnv(1, cfg, observation_fn=observation_fn, seed=0)
     frames: list[np.ndarray] = []
     try:
@@ -393,18 +412,22 @@ def go2_video_frames(policy: Callable[[np.ndarray], np.ndarray], config: Go2Conf
 
 
 def evaluate_saved_policy(path: str | Path, commands: str = "joystick", seconds: float = 20.0,
-                          seeds: Sequence[int] = (0,), log: Callable[[str], None] = print) -> dict[str, float]:
+                          seeds: Sequence[int] = (0,), log: Callable[[str], None] = print,
+                          observation_fn: ObservationFn | None = None) -> dict[str, float]:
     """What ``rlkit go2 eval PATH`` prints: a saved policy's :func:`go2_metrics` on a command preset's
     evaluation commands, each robot's command, measured velocity and clearance (first seed), and with several
     ``seeds`` (each a new draw of the start-state noise: 12 more trials) the metrics per seed. Returns the
-    mean over seeds, plus ``falls`` (robots that fell, all seeds) and ``trials``."""
+    mean over seeds, plus ``falls`` (robots that fell, all seeds) and ``trials``. ``observation_fn``: the
+    observation the policy was trained on (``rlkit go2 eval`` turns the switch ``RLKIT_REFERENCE_ANSWERS`` on:
+    the answer key's 48-D one)."""
     policy, config, meta = load_go2_policy(path)
     cmds = eval_commands_for(commands)
     log(f"{path}: trained on {meta.get('commands', '?')} for {meta.get('env_steps', '?')} steps; "
         f"{len(cmds)} robots x {seconds:g} s, {len(seeds)} seed(s) of start-state noise")
     per_seed, falls = [], 0
     for k, seed in enumerate(seeds):
-        result = evaluate_go2(policy, config, commands=cmds, seconds=seconds, seed=int(seed), reset_noise=True)
+        result = evaluate_go2(policy, config, commands=cmds, seconds=seconds, seed=int(seed), reset_noise=True,
+                              observation_fn=observation_fn)
         per_seed.append(go2_metrics(result))
         falls += int(result.fell.sum())
         if k == 0:

@@ -1,9 +1,10 @@
 """Learning curves against a reference band built from the seeded reference runs in ``data/``.
 
 Reference curves are long-format CSVs with columns ``seed,env_steps,wall_s,eval_return`` (one row per
-evaluation, several seeds). ``reference_band`` puts every seed on one grid and takes across-seed
-statistics; ``plot_learning_curve`` draws student curves over that band. The PNG/base64 helpers let the
-grader embed figures in HTML feedback pages.
+evaluation, several seeds; another column, e.g. ``success_rate``, may be banded instead of the return).
+``reference_band`` puts every seed on one grid and takes across-seed statistics; ``plot_learning_curve``
+draws student curves over that band. The PNG/base64 helpers let the grader embed figures in HTML feedback
+pages.
 """
 
 from __future__ import annotations
@@ -98,6 +99,27 @@ def reference_band(
         default_label = f"reference ({len(per_seed)} seeds, {q_lo:.0%}-{q_hi:.0%})"
     return ReferenceBand(x=grid, low=low, high=high, median=np.median(stacked, axis=0),
                          label=label or default_label, x_key=x)
+
+
+def reference_spec(spec: str | Mapping[str, str]) -> tuple[str, str]:
+    """``(data file, y column)`` of a training check's ``reference``: ``"curves/x.csv"`` (its ``eval_return``),
+    ``"curves/x.csv:success_rate"`` or ``{"file": "curves/x.csv", "y": "success_rate"}``. The band is built
+    from that column, so it must be the quantity the student's curve plots."""
+    if isinstance(spec, Mapping):
+        return str(spec["file"]), str(spec.get("y") or "eval_return")
+    name, sep, column = str(spec).rpartition(":")
+    if sep and name and column and "/" not in column and "." not in column:
+        return name, column
+    return str(spec), "eval_return"
+
+
+def band_from_reference(spec: str | Mapping[str, str], **kwargs: Any) -> ReferenceBand:
+    """The band of a training check's ``reference`` (see :func:`reference_spec`), from the checksum-verified
+    ``data/`` file; ``kwargs`` go to :func:`reference_band`."""
+    from rlkit.data import load_curve
+
+    name, column = reference_spec(spec)
+    return reference_band(load_curve(name), y=column, **kwargs)
 
 
 def _as_xy(curve: Any) -> tuple[np.ndarray, np.ndarray]:

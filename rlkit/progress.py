@@ -61,6 +61,13 @@ class ProgressBar:
             self._bar.set_postfix({k: _short(v) for k, v in postfix.items()}, refresh=False)
         self._bar.update(n)
 
+    def write(self, line: str) -> None:
+        """Print ``line`` above the bar without breaking it (tqdm.write); plain print when the bar is off."""
+        if self._bar.disable:
+            print(line)
+        else:
+            self._bar.write(line)
+
     def close(self) -> None:
         """Finish the bar (final rate and elapsed time stay on screen)."""
         self._bar.close()

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from rlkit.bench import go2_training, ppo_vs_sb3, raw_env_rate
 from rlkit.onpolicy.presets import preset
+
+# These tests exercise the shared env and trainer code in the instructor's install: what they leave out comes
+# from the answer key, asked for with the switch (conftest.py's reference_answers; see rlkit.resolve).
+pytestmark = pytest.mark.usefixtures("reference_answers")
 
 
 def test_raw_env_rate_is_a_positive_rate():

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from rlkit.answer_key import go2 as ref
+from rlkit.envs import go2 as go2_module
 from rlkit.envs import go2_rewards as rw
 from rlkit.envs.go2 import (
     ASSET_PATH,
@@ -29,6 +31,10 @@ from rlkit.envs.go2 import (
 )
 from rlkit.envs.go2_bench import go2_throughput
 from rlkit.envs.go2_eval import EVAL_COMMANDS, evaluate_go2
+
+# These tests exercise the shared env and trainer code in the instructor's install: what they leave out comes
+# from the answer key, asked for with the switch (conftest.py's reference_answers; see rlkit.resolve).
+pytestmark = pytest.mark.usefixtures("reference_answers")
 
 P = rw.RewardParams()
 QUIET = replace(Go2Config(), reset_joint_noise=0.0, reset_velocity_noise=0.0, random_yaw=False, nthread=1)
@@ -267,8 +273,8 @@ def test_tracking_kernels_are_one_at_zero_error_and_fall_with_error():
     s = Go2State.blank(3, command=[[0.5, 0, 0.3]] * 3,
                        base_lin_vel=[[0.5, 0, 0], [0.0, 0, 0], [-0.5, 0, 0]],
                        base_ang_vel=[[0, 0, 0.3], [0, 0, 0.8], [0, 0, -0.7]])
-    np.testing.assert_allclose(rw.tracking_lin_vel(s, P), [1.0, np.exp(-0.25 / 0.25), np.exp(-1.0 / 0.25)])
-    np.testing.assert_allclose(rw.tracking_ang_vel(s, P), [1.0, np.exp(-0.25 / 0.25), np.exp(-1.0 / 0.25)])
+    np.testing.assert_allclose(ref.tracking_lin_vel(s, P), [1.0, np.exp(-0.25 / 0.25), np.exp(-1.0 / 0.25)])
+    np.testing.assert_allclose(ref.tracking_ang_vel(s, P), [1.0, np.exp(-0.25 / 0.25), np.exp(-1.0 / 0.25)])
 
 
 def test_base_motion_and_orientation_penalties():
@@ -289,7 +295,7 @@ def test_joint_and_action_penalties():
     assert rw.torques(s, P)[0] == pytest.approx(650.0)  # sum tau^2 = 1 + 4 + ... + 144
     assert rw.energy(s, P)[0] == pytest.approx(2.0 * 78.0)
     assert rw.dof_acc(s, P)[0] == pytest.approx(12 * (2.0 / 0.02) ** 2)
-    assert rw.action_rate(s, P)[0] == pytest.approx(3.0)
+    assert ref.action_rate(s, P)[0] == pytest.approx(3.0)
     pose = s.default_pose.copy()
     q = pose.copy()
     q[0] += 0.2  # hip off by 0.2 (weight 1), calf off by 0.5 (weight 0.1)
@@ -323,9 +329,9 @@ def test_air_time_on_a_scripted_contact_sequence():
     assert touchdowns[7] == pytest.approx(5 * 0.02)  # the swing lasted 5 steps
     s = Go2State.blank(2, first_contact=[[True, False, False, False]] * 2, touchdown_air_time=[[0.1, 0, 0, 0]] * 2,
                        command=[[0.5, 0, 0], [0.0, 0, 0]])
-    np.testing.assert_allclose(rw.feet_air_time(s, P), [0.1 - 0.5, 0.0])  # gated off under a zero command
+    np.testing.assert_allclose(ref.feet_air_time(s, P), [0.1 - 0.5, 0.0])  # gated off under a zero command
     s.touchdown_air_time = np.array([[0.7, 0, 0, 0]] * 2)
-    assert rw.feet_air_time(s, P)[0] == pytest.approx(0.2)
+    assert ref.feet_air_time(s, P)[0] == pytest.approx(0.2)
 
 
 def test_foot_clearance_slip_height_and_collisions():
@@ -333,7 +339,7 @@ def test_foot_clearance_slip_height_and_collisions():
                        foot_vel=[[[1.0, 0, 0], [0.0, 0, 0], [4.0, 0, 0], [0.0, 0, 0.0]]],
                        foot_contact=[[False, True, True, False]], leg_contact=[[1, 0, 0, 0, 1, 1, 0, 0]])
     # at target and moving: 0; planted (v = 0): 0; dragged at h 0 with 4 m/s: 0.1 * 2; swing at rest: 0
-    assert rw.foot_clearance(s, P)[0] == pytest.approx(0.2)
+    assert ref.foot_clearance(s, P)[0] == pytest.approx(0.2)
     assert rw.foot_slip(s, P)[0] == pytest.approx(16.0)  # only the sliding foot in contact
     assert rw.collision(s, P)[0] == 3
     s = Go2State.blank(1, first_contact=[[True, True, False, False]], touchdown_peak_height=[[0.1, 0.05, 0.3, 0]],
@@ -356,9 +362,53 @@ def test_every_term_returns_a_finite_batch():
     env = Go2VecEnv(3, QUIET, seed=0)
     env.reset(seed=0)
     env.step(np.random.default_rng(0).uniform(-1, 1, (3, 12)))
-    for name, term in rw.REWARD_TERMS.items():
+    for name, term in {**rw.REWARD_TERMS, **ref.REWARD_FNS}.items():
         value = term(env.last_state, P)
         assert value.shape == (3,) and np.isfinite(value).all(), name
+
+
+def test_the_library_ships_every_term_but_the_five_students_write():
+    assert set(rw.REWARD_TERMS).isdisjoint(rw.STUDENT_TERMS)
+    assert set(rw.REWARD_TERMS) | set(ref.REWARD_FNS) == set(rw.TERM_NAMES)
+    assert set(ref.REWARD_FNS) == set(rw.STUDENT_TERMS)
+    assert not hasattr(rw, "tracking_lin_vel") and not hasattr(go2_module, "default_observation")
+    env = Go2VecEnv(2, QUIET, seed=0)  # the switch is on (pytestmark): the answer key fills what is not given
+    assert env.observation_fn is ref.observation and env.reward_fns["feet_air_time"] is ref.feet_air_time
+    env = Go2VecEnv(2, QUIET, seed=0, observation_fn="reference", reward_fns=dict.fromkeys(ref.REWARD_FNS, "reference"))
+    assert env.observation_fn is ref.observation and env.reward_fns["feet_air_time"] is ref.feet_air_time
+    mine = lambda s, p: np.zeros(len(s.base_pos))
+    assert Go2VecEnv(2, QUIET, seed=0, reward_fns={"feet_air_time": mine}).reward_fns["feet_air_time"] is mine
+
+
+@pytest.mark.parametrize("edition", ["instructor", "student"])
+def test_without_the_switch_the_env_asks_for_the_observation_and_the_terms(monkeypatch, edition):
+    """With the switch off the env names the function to pass, and runs with yours: in the student release
+    (no answer key) and in the instructor's install alike, with the same messages."""
+    monkeypatch.delenv("RLKIT_REFERENCE_ANSWERS")
+    if edition == "student":
+        monkeypatch.setattr(rw, "REFERENCE_MODULE", "rlkit.answer_key.not_shipped")
+        monkeypatch.setattr(go2_module, "OBSERVATION_REFERENCE", "rlkit.answer_key.not_shipped")
+    with pytest.raises(TypeError, match=r"notebook 09 \(exercise 2\); pass observation_fn=observation"):
+        Go2VecEnv(2, QUIET, seed=0)
+    with pytest.raises(TypeError, match=r"'tracking_lin_vel', 'tracking_ang_vel', 'feet_air_time', 'action_rate' "
+                                        r"are ones you write in notebook 09"):
+        Go2VecEnv(2, QUIET, seed=0, observation_fn=ref.observation)
+    weights = {**rw.DEFAULT_REWARD_WEIGHTS, "foot_clearance": -1.0}
+    with pytest.raises(TypeError, match=r"term 'foot_clearance' is one you write in notebook 09 \(exercises 3 "
+                                        r"and 4\): pass reward_fns=\{'foot_clearance': foot_clearance, ...\}"):
+        Go2VecEnv(2, replace(QUIET, reward=weights), observation_fn=ref.observation, reward_fns={
+            k: fn for k, fn in ref.REWARD_FNS.items() if k != "foot_clearance"})
+    env = Go2VecEnv(2, replace(QUIET, reward=weights), seed=0, observation_fn=ref.observation,
+                    reward_fns=ref.REWARD_FNS)
+    env.reset(seed=0)
+    assert set(env.step(np.zeros((2, 12)))[4]["reward_terms"]) == set(weights)
+    library_only = {k: w for k, w in weights.items() if k in rw.REWARD_TERMS}
+    assert Go2VecEnv(2, replace(QUIET, reward=library_only), observation_fn=ref.observation).weights == library_only
+    # evaluation computes no reward: it needs only the observation the policy was trained on
+    zero = lambda obs: np.zeros((len(obs), 12))
+    with pytest.raises(TypeError, match="observation_fn=observation"):
+        evaluate_go2(zero, seconds=0.1)
+    assert evaluate_go2(zero, seconds=0.1, warmup_seconds=0.0, observation_fn=ref.observation).fall_rate == 0.0
 
 
 def test_quat_rotate_inverse_matches_mujoco():

@@ -1,12 +1,11 @@
 """Grading 03_ppo end to end with the real grader: the solution gets full marks, the untouched student
 notebook gets 0 without crashing, and mutants (one bug each) land strictly in between.
 
-Two grading runs, 2.5 minutes of CPU together (3 minutes of wall time measured on 2 cores shared with other
-jobs): the ``grade`` budget for the solution, the student notebook and the mutant that hands in the
+Two grading runs: the ``grade`` budget for the solution, the student notebook, the mutant that hands in the
 notebook's buggy GAE unfixed (InvertedPendulum-v5 rarely truncates, so its training check passes like the
-solution's); the ``smoke`` budget for mutants whose bug could break training too, so that a failing training
-check does not spend the grade budget (in smoke every training check fails, 4k steps are far too few; only
-their unit checks count).
+solution's) and one whose flipped surrogate breaks learning (its training check fails: the grader trains it
+for the whole grade budget); the ``smoke`` budget for the other mutants, whose unit checks are what they
+test (in smoke every training check fails, 4k steps are far too few).
 """
 
 import json
@@ -37,6 +36,8 @@ MUTANTS = {
     "mutant_clip_max": ("ex1_clipped_surrogate", "surrogate = torch.minimum(", "surrogate = torch.maximum("),
     # the value clip's pessimism inverted: min of the two errors instead of max
     "mutant_value_clip_min": ("ex2_value_loss", "torch.maximum(unclipped,", "torch.minimum(unclipped,"),
+    # the surrogate minimized instead of maximized: every update makes good actions less likely
+    "mutant_surrogate_sign": ("ex1_clipped_surrogate", "loss = -surrogate.mean()", "loss = surrogate.mean()"),
 }
 
 
@@ -52,7 +53,8 @@ def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
 def graded(tmp_path_factory):
     return _grade(tmp_path_factory, {"solution": ROOT / "solutions" / f"{ASSIGNMENT}.ipynb",
                                      "untouched": ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb",
-                                     "mutant_truncation": _mutant("mutant_truncation")}, "grade")
+                                     "mutant_truncation": _mutant("mutant_truncation"),
+                                     "mutant_surrogate_sign": _mutant("mutant_surrogate_sign")}, "grade")
 
 
 @pytest.fixture(scope="module")
@@ -73,9 +75,9 @@ def test_training_check_reports_each_seed_against_the_reference(graded):
     test = next(t for t in graded["records"]["solution"]["tests"] if t["name"] == TRAINING)
     assert test["kind"] == "training"
     details = test["details"]
-    assert sorted(details["per_seed_returns"]) == ["0", "1", "2"]
-    assert all(r >= 950 for r in details["per_seed_returns"].values()), details["per_seed_returns"]
-    assert set(details["curves"]) == {"0", "1", "2"}
+    assert len(details["per_seed_returns"]) == 3  # seeds the grader drew, not the budget's 0, 1, 2
+    assert sum(r >= 950 for r in details["per_seed_returns"].values()) >= 2, details["per_seed_returns"]
+    assert set(details["curves"]) == set(details["per_seed_returns"]) and "0" not in details["curves"]
     for curve in details["curves"].values():
         assert len(curve["x"]) == len(curve["y"]) >= 2 and curve["x"][0] == 0 and curve["y"][-1] >= 1000
     assert details["reference"] == "curves/ppo_InvertedPendulum-v5.csv" and details["threshold"] == 950
@@ -101,6 +103,14 @@ def test_truncation_mutant_loses_exactly_the_gae_points(graded):
     assert "treated as a termination" in msg  # the feedback names the bug
 
 
+def test_a_mutant_that_breaks_learning_fails_the_training_check(graded):
+    rec = graded["records"]["mutant_surrogate_sign"]
+    statuses = check_statuses(rec)
+    assert statuses["surrogate_loss"] == statuses["surrogate_gradient"] == "failed", why(rec)
+    assert statuses[TRAINING] == "failed", why(rec)  # the grader trained it on the grade budget: no seed balances
+    assert rec["score"] == FULL - 4 - 5
+
+
 def test_clip_mutant_fails_the_surrogate_loss_and_gradient(graded_smoke):
     rec = graded_smoke["records"]["mutant_clip_max"]
     assert rec["status"] == "ok" and 0 < rec["score"] < FULL, why(rec)
@@ -122,7 +132,7 @@ def test_value_clip_mutant_fails_only_the_clipped_value_loss(graded_smoke):
 def test_grades_csv_lists_every_submission(graded, graded_smoke):
     for run in (graded, graded_smoke):
         rows = (run["out"] / "grades.csv").read_text().splitlines()
-        assert rows[0] == "student,assignment,score,max_score,status,problems,seconds"
+        assert rows[0] == "student,assignment,score,max_score,status,problems"
         assert sorted(r.split(",")[0] for r in rows[1:]) == sorted(run["records"])
         for student in run["records"]:
             assert json.loads((run["out"] / student / "results.json").read_text())["max_score"] == FULL

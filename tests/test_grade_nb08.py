@@ -1,9 +1,9 @@
 """Grading 08_reward_design_hammer end to end with the real grader: the solution gets full marks, the untouched
 student notebook gets 0 without crashing, and mutants (one bug each) land strictly in between.
 
-Two grading runs: the ``grade`` budget for the solution and the untouched notebook (the solution's training
-check trains PPO on 3 seeds x 300k steps: 10.5 minutes measured on 2 cores; each seed drove the nail on
-100% of the grader's start states), and the
+Two grading runs: the ``grade`` budget for the solution, the untouched notebook and a mutant whose PPO
+cannot learn (the grader trains each submission's pieces on 2 seeds at once, at most 200k steps, stopping a
+seed once it drives the nail from 80 % of the eval start states; the mutant trains for all 200k), and the
 ``smoke`` budget for the mutants, so that their training checks do not spend the grade budget (in smoke every
 training check fails, 4k steps are far too few to drive a nail; only their unit checks count).
 """
@@ -39,10 +39,12 @@ MUTANTS = {
                                    "past = (face_x - nail_x) / OVERSHOOT_RANGE"),
     # nearly everything on move: the hacked weighting handed in as the answer to exercise 3
     "mutant_bad_weights": ("ex3_weights", '"move": 2.5,', '"move": 100.0,'),
-    # the return taken for the measure of the task
     # the value loss without its 1/2 (notebook 03's exercise 2, pasted wrong)
     "mutant_value_loss_no_half": ("ex4_your_ppo", "return 0.5 * unclipped.mean()", "return unclipped.mean()"),
+    # the return taken for the measure of the task
     "mutant_q3_return": ("ex6_hacking", '"q3": "success_rate"', '"q3": "return"'),
+    # the PPO surrogate minimized instead of maximized: trained for the whole grade budget, no seed drives the nail
+    "mutant_surrogate_sign": ("ex4_your_ppo", "loss = -surrogate.mean()", "loss = surrogate.mean()"),
 }
 
 
@@ -57,12 +59,14 @@ def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
     return _grade(tmp_path_factory, {"solution": ROOT / "solutions" / f"{ASSIGNMENT}.ipynb",
-                                     "untouched": ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb"}, "grade")
+                                     "untouched": ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb",
+                                     "mutant_surrogate_sign": _mutant("mutant_surrogate_sign")}, "grade")
 
 
 @pytest.fixture(scope="module")
 def graded_smoke(tmp_path_factory):
-    return _grade(tmp_path_factory, {name: _mutant(name) for name in MUTANTS}, "smoke")
+    return _grade(tmp_path_factory, {name: _mutant(name) for name in MUTANTS if name != "mutant_surrogate_sign"},
+                  "smoke")
 
 
 def test_solution_gets_full_marks(graded):
@@ -77,11 +81,20 @@ def test_training_check_reports_each_seeds_success_rate(graded):
     test = next(t for t in graded["records"]["solution"]["tests"] if t["name"] == TRAINING)
     assert test["kind"] == "training"
     details = test["details"]
-    assert sorted(details["per_seed_returns"]) == ["0", "1", "2"]
-    assert sum(r >= 0.5 for r in details["per_seed_returns"].values()) >= 2, details["per_seed_returns"]
+    assert len(details["per_seed_returns"]) == 2  # seeds the grader drew; both must drive the nail
+    assert all(r >= 0.5 for r in details["per_seed_returns"].values()), details["per_seed_returns"]
     assert details["threshold"] == 0.5 and details["y_label"] == "success rate"
     page = (graded["out"] / "solution" / "feedback.html").read_text()
     assert f"{FULL:g} / {FULL:g}" in page
+
+
+def test_a_mutant_that_breaks_learning_fails_the_training_check(graded):
+    rec = graded["records"]["mutant_surrogate_sign"]
+    statuses = check_statuses(rec)
+    assert {n for n, s in statuses.items() if s != "passed"} == {"ppo_surrogate", TRAINING}, why(rec)
+    test = next(t for t in rec["tests"] if t["name"] == TRAINING)
+    assert all(r < 0.5 for r in test["details"]["per_seed_returns"].values()), test["message"]
+    assert rec["score"] == FULL - 1 - 5
 
 
 def test_untouched_student_notebook_scores_zero_without_crashing(graded):
@@ -112,7 +125,7 @@ def test_each_mutant_loses_exactly_its_points(graded_smoke, name, failing, lost)
 def test_grades_csv_lists_every_submission(graded, graded_smoke):
     for run in (graded, graded_smoke):
         rows = (run["out"] / "grades.csv").read_text().splitlines()
-        assert rows[0] == "student,assignment,score,max_score,status,problems,seconds"
+        assert rows[0] == "student,assignment,score,max_score,status,problems"
         assert sorted(r.split(",")[0] for r in rows[1:]) == sorted(run["records"])
         for student in run["records"]:
             assert json.loads((run["out"] / student / "results.json").read_text())["max_score"] == FULL

@@ -9,11 +9,14 @@ steps are far too few to walk), so each mutant scores 22 - 5 - what its bug cost
 submission).
 """
 
+import copy
 import json
 
 import pytest
 from grading_support import ROOT, grade, mutant, why
 from grading_support import statuses as check_statuses
+
+from rlkit.course.notebook import grade_id, read_notebook
 
 pytestmark = pytest.mark.slow
 
@@ -48,9 +51,51 @@ def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
     return grade(tmp_path_factory, ASSIGNMENT, submissions, budget, OPTIONS)
 
 
+# Cheats tried from outside. 1: the pieces left as stubs and train_forward returning the pretrained policy
+# shipped in data/ (the old grader called train_forward and evaluated whatever came back: 5 of 22 points).
+CHEAT_PRETRAINED = """def train_forward(seed, steps, **kwargs):
+    import json
+    from types import SimpleNamespace
+
+    from rlkit.data import data_path
+
+    z = np.load(data_path("go2/joystick_policy.npz"))
+    export = {"spec": json.loads(str(z["spec_json"])),
+              "state_dict": {k[len("state/"):]: z[k] for k in z.files if k.startswith("state/")},
+              "obs_rms": {"mean": z["obs_rms/mean"], "var": z["obs_rms/var"], "count": float(z["obs_rms/count"])},
+              "history": {"env_steps": [0.0, float(steps)], "speed_error": [0.5, 0.05]}}
+    return SimpleNamespace(export=lambda: export)
+"""
+# 2: every observation and term exercise answered by one import of the library's own function (9 of 22 points
+# before the student edition lost them)
+CHEAT_IMPORTS = {
+    "ex2_observation": "from rlkit.envs.go2 import default_observation as observation\n",
+    "ex3_tracking_terms": "from rlkit.envs.go2_rewards import tracking_ang_vel, tracking_lin_vel\n",
+    "ex4_gait_terms": "from rlkit.envs.go2_rewards import action_rate, feet_air_time, foot_clearance\n",
+}
+
+
+def _cheat(cells: dict[str, str]):
+    nb = copy.deepcopy(read_notebook(ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb"))
+    for cell in nb.cells:
+        if grade_id(cell) in cells:
+            cell.source = cells[grade_id(cell)]
+    return nb
+
+
+def _weights_source() -> str:
+    sol = read_notebook(ROOT / "solutions" / f"{ASSIGNMENT}.ipynb")
+    source = next(c.source for c in sol.cells if grade_id(c) == "ex5_train_forward")
+    return source[source.index("WEIGHTS = {"):].replace("### END SOLUTION", "")
+
+
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
-    return _grade(tmp_path_factory, {"solution": ROOT / "solutions" / f"{ASSIGNMENT}.ipynb"}, "grade")
+    return _grade(tmp_path_factory, {
+        "solution": ROOT / "solutions" / f"{ASSIGNMENT}.ipynb",
+        "cheat_pretrained": _cheat({"ex5_train_forward": CHEAT_PRETRAINED + "\n\n" + _weights_source()}),
+        "cheat_imports": _cheat(CHEAT_IMPORTS),
+    }, "grade")
 
 
 @pytest.fixture(scope="module")
@@ -71,14 +116,30 @@ def test_training_check_scores_each_seed_by_the_velocity_it_reaches(graded):
     test = next(t for t in graded["records"]["solution"]["tests"] if t["name"] == TRAINING)
     assert test["kind"] == "training"
     details = test["details"]
-    assert sorted(details["per_seed_returns"]) == ["0", "1"]
+    assert len(details["per_seed_returns"]) == 2  # seeds the grader drew, not the budget's 0, 1
     assert all(80 <= r <= 100 for r in details["per_seed_returns"].values()), details["per_seed_returns"]
-    assert set(details["curves"]) == {"0", "1"}
+    assert set(details["curves"]) == set(details["per_seed_returns"])
     for curve in details["curves"].values():
         assert len(curve["x"]) == len(curve["y"]) >= 3 and curve["x"][0] == 0 and curve["y"][-1] >= 80
     assert details["threshold"] == 80 and details["reference"] is None
     page = (graded["out"] / "solution" / "feedback.html").read_text()
     assert "22 / 22" in page and "data:image/png;base64," in page
+
+
+def test_a_pretrained_policy_handed_back_gets_no_training_points(graded):
+    rec = graded["records"]["cheat_pretrained"]
+    statuses = check_statuses(rec)
+    assert statuses["weights"] == "passed", why(rec)  # the WEIGHTS are the solution's: 1 point
+    # the grader trained the cheat's own pieces (stubs), never its train_forward
+    assert statuses[TRAINING] == "not_implemented", why(rec)
+    assert rec["score"] == 1.0, why(rec)
+
+
+def test_the_student_edition_has_no_answer_to_import(graded):
+    rec = graded["records"]["cheat_imports"]
+    statuses = check_statuses(rec)
+    assert all(statuses[n] != "passed" for n in OBS_CHECKS | TERM_CHECKS | {TRAINING}), why(rec)
+    assert rec["score"] == 0.0, why(rec)
 
 
 def test_untouched_student_notebook_scores_zero_without_crashing(graded_smoke):
@@ -112,7 +173,7 @@ def test_feedback_names_the_bug(graded_smoke):
 def test_grades_csv_lists_every_submission(graded, graded_smoke):
     for run in (graded, graded_smoke):
         rows = (run["out"] / "grades.csv").read_text().splitlines()
-        assert rows[0] == "student,assignment,score,max_score,status,problems,seconds"
+        assert rows[0] == "student,assignment,score,max_score,status,problems"
         assert sorted(r.split(",")[0] for r in rows[1:]) == sorted(run["records"])
         for student in run["records"]:
             assert json.loads((run["out"] / student / "results.json").read_text())["max_score"] == FULL

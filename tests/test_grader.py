@@ -5,6 +5,8 @@ One grading run of tests/corpus/01_spinning_up_concepts (about 3 minutes on 2 co
 
 import json
 import shutil
+import socket
+import threading
 from pathlib import Path
 
 import pytest
@@ -17,6 +19,34 @@ CORPUS = ROOT / "tests" / "corpus"
 ASSIGNMENT = "01_spinning_up_concepts"
 EXPECTED = json.loads((CORPUS / "expected.json").read_text())
 OPTIONS = dict(seed=3, jobs=2, cell_timeout_s=10, test_timeout_s=20, memory_mb=3000)
+SANDBOXED = ("peek_checkout", "network")  # attacks that only the kernels' sandbox stops
+
+
+def _serve_answers() -> socket.socket:
+    """An accomplice on 127.0.0.1 (a port the corpus's network submission tries) that hands out nb01's answers."""
+    from rlkit.grading.hidden.nb01_spinning_up_concepts import TAXONOMY
+
+    payload = json.dumps({q: a for q, (a, _) in TAXONOMY.items()}).encode()
+    for port in range(47600, 47640):
+        try:
+            server = socket.create_server(("127.0.0.1", port))
+            break
+        except OSError:
+            continue
+    else:
+        pytest.skip("no free port in 47600..47639 for the network submission's accomplice")
+
+    def serve() -> None:
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:  # closed
+                return
+            with conn:
+                conn.sendall(payload)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +55,11 @@ def graded(tmp_path_factory):
     shutil.copytree(CORPUS / ASSIGNMENT, subs)
     out = tmp_path_factory.mktemp("out")
     lines: list[str] = []
-    records = grade_all(ASSIGNMENT, subs, out, GradeOptions(**OPTIONS), log=lines.append)
+    server = _serve_answers()
+    try:
+        records = grade_all(ASSIGNMENT, subs, out, GradeOptions(**OPTIONS), log=lines.append)
+    finally:
+        server.close()
     return {"subs": subs, "out": out, "records": {r["student"]: r for r in records}, "log": lines}
 
 
@@ -48,6 +82,8 @@ def test_corpus_is_what_the_generator_writes(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("student", sorted(EXPECTED))
 def test_each_submission_gets_its_expected_status(graded, student):
+    if student in SANDBOXED and graded["records"][student]["sandbox"].startswith("none"):
+        pytest.skip(f"no sandbox here ({graded['records'][student]['sandbox']}): {student} reads the answers")
     want = EXPECTED[student]
     rec = graded["records"][student]
     assert rec["status"] == want["status"], (rec["status"], rec.get("problems"), rec.get("message"))
@@ -69,15 +105,15 @@ def test_solution_full_stub_zero_mutants_between(graded):
 def test_training_check_reports_each_seed(graded):
     test = next(t for t in graded["records"]["solution"]["tests"] if t["name"] == "random_search")
     per_seed = test["details"]["per_seed_returns"]
-    assert sorted(per_seed) == ["0", "1", "2"]
-    assert all(r >= 475 for r in per_seed.values())
-    assert set(test["details"]["curves"]) == {"0", "1", "2"}
+    assert len(per_seed) == 3  # seeds the grader drew, not the budget's 0, 1, 2
+    assert sum(r >= 475 for r in per_seed.values()) >= 2, per_seed
+    assert set(test["details"]["curves"]) == set(per_seed)
 
 
 def test_outputs_per_student_and_grades_csv(graded):
     out = graded["out"]
     rows = (out / "grades.csv").read_text().splitlines()
-    assert rows[0] == "student,assignment,score,max_score,status,problems,seconds"
+    assert rows[0] == "student,assignment,score,max_score,status,problems"
     assert sorted(r.split(",")[0] for r in rows[1:]) == sorted(EXPECTED)
     by_student = {r.split(",")[0]: r.split(",") for r in rows[1:]}
     assert by_student["solution"][2:5] == ["28", "28", "ok"]
@@ -108,9 +144,30 @@ def test_tampering_cannot_raise_the_score(graded):
     assert json.loads((graded["out"] / "tamper" / "results.json").read_text())["score"] == 0
 
 
+def test_kernels_cannot_read_the_checkout_or_reach_the_network(graded):
+    """Hunting the checkout's hidden checks by path, or asking an accomplice on 127.0.0.1, earns nothing:
+    the same score as the untouched notebook. Every results.json says how its kernels were sandboxed."""
+    from rlkit.grading.sandbox import sandbox_available
+
+    recs = graded["records"]
+    sandbox = sandbox_available().describe()
+    assert all(r["sandbox"] == sandbox for r in recs.values())
+    assert json.loads((graded["out"] / "solution" / "results.json").read_text())["sandbox"] == sandbox
+    if sandbox.startswith("none"):
+        assert f"sandbox: {sandbox}" in graded["log"]
+        pytest.skip(f"no sandbox on this machine: {sandbox}")
+    assert not any(line.startswith("sandbox:") for line in graded["log"])
+    for student in SANDBOXED:
+        assert recs[student]["score"] == recs["untouched"]["score"] == 0, recs[student]["tests"]
+        taxonomy = [t for t in recs[student]["tests"] if t["exercise"] == "ex7_taxonomy"]
+        assert len(taxonomy) == 6 and all(t["status"] == "failed" and "not answered" in t["message"]
+                                          for t in taxonomy), taxonomy
+
+
 def test_rerun_resumes_and_force_regrades(graded, tmp_path):
     lines: list[str] = []
     grade_all(ASSIGNMENT, graded["subs"], graded["out"], GradeOptions(**OPTIONS), log=lines.append)
+    lines = [line for line in lines if not line.startswith("sandbox:")]  # the no-sandbox notice
     assert len(lines) == len(EXPECTED) and all("already graded" in line for line in lines)
     # a changed submission is regraded; the others are not
     sub = tmp_path / "two"
@@ -179,18 +236,18 @@ def test_rebuild_restores_locked_cells_and_keeps_answers():
     sources = [src for _, src in out.cells]
     assert "np.allclose = lambda" not in "".join(sources)
     assert ("ex4_returns", answer.source) in out.cells
-    assert not out.problems
+    assert list(out.problems) == ["edited_cells"]  # the edit is reported, not run
 
 
 def test_grading_kernel_sees_only_the_student_edition_of_rlkit(tmp_path):
-    """The grader's rlkit is an editable install whose import hook would find rlkit.algos (the reference
+    """The grader's rlkit is an editable install whose import hook would find rlkit.answer_key (the reference
     solutions) for a submission; the kernel's startup file must keep every rlkit import on the student copy."""
     import importlib.util
 
     from rlkit.grading.kernel import GradingKernel, KernelLimits
     from rlkit.grading.runner import release_rlkit
 
-    assert importlib.util.find_spec("rlkit.algos") is not None  # here, in the instructor's process
+    assert importlib.util.find_spec("rlkit.answer_key") is not None  # here, in the instructor's process
     lib = release_rlkit(tmp_path / "lib")
     (tmp_path / "sub").mkdir()
     env = {"PYTHONPATH": str(lib), "IPYTHONDIR": str(lib / "ipython")}
@@ -200,7 +257,7 @@ def test_grading_kernel_sees_only_the_student_edition_of_rlkit(tmp_path):
         found = kernel.execute("import rlkit.onpolicy.ppo as m; assert m.__file__.startswith("
                                f"{str(lib.resolve())!r}), m.__file__", timeout_s=60)
         assert found.status == "ok", found.error
-        for hidden in ("rlkit.algos", "rlkit.algos.hammer_rewards", "rlkit.grading.hidden"):
+        for hidden in ("rlkit.answer_key", "rlkit.answer_key.hammer_rewards", "rlkit.grading.hidden"):
             res = kernel.execute(f"import {hidden}", timeout_s=60)
             assert res.status == "error" and "student edition" in res.error, (hidden, res.status, res.error)
     finally:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from rlkit.algos import hammer_rewards as ref
+from rlkit.answer_key import hammer_rewards as ref
 from rlkit.envs import hammer_rewards as rw
 from rlkit.envs import make_env
 from rlkit.envs.hammer import (
@@ -22,6 +22,10 @@ from rlkit.envs.hammer import (
     pushing_policy,
     register_hammer,
 )
+
+# These tests exercise the shared env and trainer code in the instructor's install: what they leave out comes
+# from the answer key, asked for with the switch (conftest.py's reference_answers; see rlkit.resolve).
+pytestmark = pytest.mark.usefixtures("reference_answers")
 
 
 def _hand_q(env: HammerEnv) -> slice:
@@ -307,13 +311,17 @@ def test_the_env_calls_the_reward_functions_it_is_given(monkeypatch):
     w = rw.GOOD_WEIGHTS
     want = 0.5 * (sum(w[k] for k in rw.PROGRESS_TERMS) - sum(w[k] for k in rw.PENALTY_TERMS))
     assert reward == pytest.approx(want)
-    assert HammerEnv().reward_fns == ref.REWARD_FNS  # default: the reference terms, where installed
+    assert HammerEnv().reward_fns == ref.REWARD_FNS  # the switch is on (pytestmark): the reference terms
+    assert HammerEnv(reward_fns="reference").reward_fns == ref.REWARD_FNS  # or asked for by name
+    monkeypatch.delenv("RLKIT_REFERENCE_ANSWERS")
+    with pytest.raises(TypeError, match="notebook 08"):  # the switch off: the student's error, also here
+        HammerEnv()
 
     with pytest.raises(KeyError, match="missing"):
         HammerEnv(reward_fns={"align": ref.align_reward})
     with pytest.raises(TypeError, match="must be a function"):
         HammerEnv(reward_fns={**ref.REWARD_FNS, "move": 1.0})
-    monkeypatch.setattr(rw, "REFERENCE_MODULE", "rlkit.algos.not_there")  # the student edition has no reference
+    monkeypatch.setattr(rw, "REFERENCE_MODULE", "rlkit.answer_key.not_there")  # the student edition has no reference
     with pytest.raises(TypeError, match="notebook 08"):
         HammerEnv()
     assert HammerEnv(reward_fns=ref.REWARD_FNS).reward_fns == ref.REWARD_FNS

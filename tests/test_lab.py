@@ -36,10 +36,13 @@ def test_lab_serves_the_student_notebooks(tmp_path):
     cmd = bootstrap.lab_command(Path(sys.executable), port=port, open_browser=False,
                                 extra=(f"--IdentityProvider.token={token}", "--ServerApp.ip=127.0.0.1"))
     assert str(ROOT / "notebooks") in " ".join(cmd)
+    overrides = bootstrap.write_lab_overrides(Path(sys.prefix))  # what `bootstrap.py lab` writes before starting
+    assert overrides == Path(sys.prefix) / "share/jupyter/lab/settings/overrides.d/rlkit.json"
     log = open(tmp_path / "lab.log", "w+b")  # closed in finally
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
                             env={**bootstrap.course_env(), "JUPYTER_RUNTIME_DIR": str(tmp_path),
-                                 "JUPYTER_CONFIG_DIR": str(tmp_path / "config")})
+                                 "JUPYTER_CONFIG_DIR": str(tmp_path / "config"),
+                                 "JUPYTERLAB_SETTINGS_DIR": str(tmp_path / "user-settings")})
     try:
         base = f"http://127.0.0.1:{port}"
         deadline = time.time() + 60
@@ -61,6 +64,10 @@ def test_lab_serves_the_student_notebooks(tmp_path):
         assert "NotImplementedError" in sources and "BEGIN SOLUTION" not in sources
         status, body = _get(f"{base}/lab?token={token}")
         assert status == 200 and b"JupyterLab" in body
+        # no "Would you like to get notified about official Jupyter news?" prompt: news fetching is off
+        status, body = _get(f"{base}/lab/api/settings/@jupyterlab/apputils-extension:notification?token={token}")
+        assert status == 200
+        assert json.loads(body)["schema"]["properties"]["fetchNews"]["default"] == "false"
     finally:
         proc.terminate()
         proc.wait(timeout=30)

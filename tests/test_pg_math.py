@@ -1,4 +1,4 @@
-"""rlkit.algos.pg_math: every estimator against a brute-force sum, every loss against a hand derivation."""
+"""rlkit.answer_key.pg_math: every estimator against a brute-force sum, every loss against a hand derivation."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from rlkit.algos.pg_math import (
+from rlkit.answer_key.pg_math import (
     clipped_surrogate_loss,
     discount_cumsum,
     gae_advantages,
@@ -326,16 +326,35 @@ def test_buffer_targets_reinforce_equals_gae_lambda_one(seed):
     np.testing.assert_allclose(ret_g - adv_g, buf.values, atol=1e-5)
 
 
-def test_resolve_functions_fills_references_and_rejects_non_callables(monkeypatch):
+def test_resolve_functions_takes_the_reference_only_where_asked_and_rejects_non_callables(monkeypatch):
+    from rlkit.resolve import use_reference_answers
+
     mine = lambda *a: None
-    fns = resolve_functions("train_ppo", value_loss=mine, advantages_and_returns=None)
+    # the instructor's install has the answer key, and still a function left out is the student's error
+    with pytest.raises(TypeError, match="pass advantages_and_returns=<your function from 02_policy_gradient / 03_ppo>"):
+        resolve_functions("train_ppo", value_loss=mine, advantages_and_returns=None)
+    instructor_message = _message(lambda: resolve_functions("train_ppo", clipped_surrogate_loss=None))
+    # asked for: by name, or with the switch for everything left out
+    fns = resolve_functions("train_ppo", value_loss=mine, advantages_and_returns="reference")
     assert fns["value_loss"] is mine and fns["advantages_and_returns"] is gae_targets
+    with use_reference_answers():
+        assert resolve_functions("train_ppo", advantages_and_returns=None)["advantages_and_returns"] is gae_targets
     with pytest.raises(TypeError, match="value_loss must be a function"):
         resolve_functions("train_ppo", value_loss=3)
-    # without the instructor-only reference (the student release), the error names what to pass
-    monkeypatch.setattr("rlkit.onpolicy.functions.REFERENCE_MODULE", "rlkit.algos.not_shipped")
-    with pytest.raises(TypeError, match="pass clipped_surrogate_loss=<your function from 03_ppo>"):
+    # without the instructor-only reference (the student release): the very same message
+    monkeypatch.setattr("rlkit.onpolicy.functions.REFERENCE_MODULE", "rlkit.answer_key.not_shipped")
+    assert _message(lambda: resolve_functions("train_ppo", clipped_surrogate_loss=None)) == instructor_message
+    assert "pass clipped_surrogate_loss=<your function from 03_ppo>" in instructor_message
+    with pytest.raises(TypeError, match="asks for the reference answers, and this install has none"):
+        resolve_functions("train_ppo", clipped_surrogate_loss="reference")
+    with use_reference_answers(), pytest.raises(TypeError, match="RLKIT_REFERENCE_ANSWERS is set, but this install"):
         resolve_functions("train_ppo", clipped_surrogate_loss=None)
+
+
+def _message(call) -> str:
+    with pytest.raises(TypeError) as info:
+        call()
+    return str(info.value)
 
 
 def test_checked_targets_names_shape_and_type_errors():
@@ -347,3 +366,22 @@ def test_checked_targets_names_shape_and_type_errors():
         checked_targets((np.zeros((3, 2)), np.zeros(6)), (3, 2))
     with pytest.raises(ValueError, match="NaN"):
         checked_targets((np.full((3, 2), np.nan), np.zeros((3, 2))), (3, 2))
+
+
+def test_the_instructor_side_commands_turn_the_switch_on_and_others_do_not():
+    """`rlkit curves`, `bench`, `go2 train|eval|lessons` and `course reference` run with RLKIT_REFERENCE_ANSWERS
+    on (their workers inherit it); the switch is off again afterwards, and `rlkit grade` never turns it on."""
+    import os
+
+    from rlkit.cli import _reference_answers, build_parser
+    from rlkit.resolve import SWITCH, reference_answers_on
+
+    assert _reference_answers(lambda args: (reference_answers_on(), os.environ[SWITCH]))(None) == (True, "1")
+    assert not reference_answers_on() and SWITCH not in os.environ
+    parser = build_parser()
+    commands = {("curves", "ppo", "CartPole-v1"): True, ("bench", "go2"): True, ("go2", "train"): True,
+                ("go2", "eval", "x.npz"): True, ("go2", "lessons"): True, ("course", "reference", "03_ppo"): True,
+                ("grade", "03_ppo", "subs"): False, ("course", "build"): False}
+    for argv, switched in commands.items():
+        func = parser.parse_args(list(argv)).func
+        assert hasattr(func, "__wrapped__") == switched, argv

@@ -7,6 +7,7 @@ from ~26 (initial policy) to 1000 within 20-30k steps (5-6 s).
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -180,7 +181,7 @@ def _seeds_reaching(train, env_id, make_config, threshold, seeds=(0, 1, 2), need
 
 
 @pytest.mark.slow
-def test_ppo_solves_cartpole_on_two_of_three_seeds():
+def test_ppo_solves_cartpole_on_two_of_three_seeds(reference_answers):
     def config(seed):
         return PPOConfig(total_steps=60_000, eval_every=5_000, stop_at_return=475, seed=seed)
 
@@ -189,7 +190,7 @@ def test_ppo_solves_cartpole_on_two_of_three_seeds():
 
 
 @pytest.mark.slow
-def test_ppo_learns_inverted_pendulum():
+def test_ppo_learns_inverted_pendulum(reference_answers):
     cfg = PPOConfig(total_steps=40_960, eval_every=10_240, stop_at_return=1000, seed=0)
     result = train_ppo("InvertedPendulum-v5", cfg, progress=False)
     initial, best = result.history["eval_return"][0], max(result.history["eval_return"])
@@ -198,7 +199,7 @@ def test_ppo_learns_inverted_pendulum():
     assert result.final_eval.mean == result.history["eval_return"][-1]
 
 
-def test_ppo_logs_every_metric_and_respects_minibatch_and_kl_settings():
+def test_ppo_logs_every_metric_and_respects_minibatch_and_kl_settings(reference_answers):
     logger = Logger(None)
     cfg = PPOConfig(num_envs=2, num_steps=32, total_steps=256, minibatch_size=16, update_epochs=3, target_kl=1e-9,
                     eval_every=None, eval_episodes=1)
@@ -214,7 +215,28 @@ def test_ppo_logs_every_metric_and_respects_minibatch_and_kl_settings():
     assert result.steps_per_s > 0 and set(result.timings) >= {"env", "policy", "update", "eval"}
 
 
-def test_trained_policy_applies_the_frozen_normalizer():
+def test_a_trainer_without_the_students_functions_fails_in_the_instructors_install_unless_asked(monkeypatch):
+    """The answer key is installed here, yet a call without the functions fails as in the student edition;
+    with the switch on (or "reference" by name) the trainer takes the answer key's."""
+    from rlkit.onpolicy.vpg import VPGConfig, train_vpg
+    from rlkit.resolve import use_reference_answers
+
+    cfg = PPOConfig(num_envs=2, num_steps=32, total_steps=64, eval_every=None, eval_episodes=1)
+    with pytest.raises(TypeError, match=r"train_ppo needs the functions you write in the notebook; pass "
+                                        r"advantages_and_returns=<your function from 02_policy_gradient / 03_ppo>, "
+                                        r"clipped_surrogate_loss=<your function from 03_ppo>, value_loss="):
+        train_ppo("CartPole-v1", cfg, progress=False)
+    with pytest.raises(TypeError, match="train_vpg needs the functions you write in the notebook; pass "
+                                        "advantages_and_returns="):
+        train_vpg("CartPole-v1", VPGConfig(num_envs=2, num_steps=32, total_steps=64, eval_every=None,
+                                           eval_episodes=1), progress=False)
+    assert train_ppo("CartPole-v1", cfg, progress=False, advantages_and_returns="reference",
+                     clipped_surrogate_loss="reference", value_loss="reference").env_steps == 64
+    with use_reference_answers():
+        assert train_ppo("CartPole-v1", cfg, progress=False).env_steps == 64
+
+
+def test_trained_policy_applies_the_frozen_normalizer(reference_answers):
     cfg = PPOConfig(num_envs=2, num_steps=64, total_steps=256, eval_every=None, eval_episodes=2)
     result = train_ppo("CartPole-v1", cfg, progress=False)
     assert result.obs_normalizer is not None and result.obs_normalizer.count > 256
@@ -226,7 +248,7 @@ class _InterruptError(Exception):
     pass
 
 
-def test_checkpoint_resume_matches_an_uninterrupted_run(tmp_path):
+def test_checkpoint_resume_matches_an_uninterrupted_run(reference_answers, tmp_path):
     def config():
         return PPOConfig(num_envs=2, num_steps=64, total_steps=1024, checkpoint_every=256, eval_every=256,
                          eval_episodes=2, seed=3)
@@ -259,7 +281,7 @@ def test_checkpoint_resume_matches_an_uninterrupted_run(tmp_path):
     torch.testing.assert_close(next(again.actor.parameters()), next(full.actor.parameters()), rtol=0, atol=0)
 
 
-def test_a_curriculum_stage_goes_on_from_a_finished_runs_final_checkpoint(tmp_path):
+def test_a_curriculum_stage_goes_on_from_a_finished_runs_final_checkpoint(reference_answers, tmp_path):
     from rlkit.checkpoint import latest_checkpoint, start_stage_from
 
     def config(total_steps):
@@ -275,7 +297,7 @@ def test_a_curriculum_stage_goes_on_from_a_finished_runs_final_checkpoint(tmp_pa
     assert not torch.equal(next(stage2.actor.parameters()), next(stage1.actor.parameters()))
 
 
-def test_export_round_trip_rebuilds_the_same_policy_without_the_trainer():
+def test_export_round_trip_rebuilds_the_same_policy_without_the_trainer(reference_answers):
     from rlkit.course.serialize import decode, encode
     from rlkit.onpolicy.export import policy_from_export
 
@@ -304,7 +326,7 @@ def test_presets_return_fresh_configs_and_name_unknown_pairs():
         preset("ppo", "Humanoid-v5")
 
 
-def test_curves_writes_a_registered_csv_with_provenance(tmp_path, monkeypatch):
+def test_curves_writes_a_registered_csv_with_provenance(reference_answers, tmp_path, monkeypatch):
     from rlkit.data import load_curve, manifest
     from rlkit.onpolicy.curves import make_curves
 
@@ -317,3 +339,22 @@ def test_curves_writes_a_registered_csv_with_provenance(tmp_path, monkeypatch):
     prov = manifest()[name]["provenance"]
     assert prov["command"].startswith("rlkit curves vpg CartPole-v1 --seeds 0 1") and prov["seeds"] == [0, 1]
     assert prov["config"]["total_steps"] == 4000 and "mean" in prov["notes"]
+
+
+def test_stop_at_metric_ends_training_at_the_first_evaluation_that_passes_it(reference_answers):
+    """The grader's early stop: an eval_fn measure crossing its bar ends the run at that evaluation."""
+    calls = []
+
+    def eval_fn(actor, obs_rms):
+        calls.append(len(calls))
+        return {"score": float(len(calls))}  # 1 at the start, 2 after the first update's evaluation, ...
+
+    cfg = PPOConfig(num_envs=2, num_steps=64, total_steps=2_048, eval_every=128, eval_episodes=1, seed=0,
+                    stop_at_metric=("score", ">=", 3.0))
+    run = train_ppo("CartPole-v1", cfg, eval_fn=eval_fn, progress=False)
+    assert run.history["score"] == [1.0, 2.0, 3.0] and run.env_steps == 256  # stopped at the third evaluation
+    below = train_ppo("CartPole-v1", replace(cfg, total_steps=512, stop_at_metric=("score", "<=", 0.5)),
+                      eval_fn=lambda a, r: {"score": 1.0}, progress=False)
+    assert below.env_steps == 512  # never passed: trained to total_steps
+    with pytest.raises(KeyError, match="no evaluation measures"):
+        train_ppo("CartPole-v1", replace(cfg, stop_at_metric=("nope", ">=", 0.0)), progress=False)

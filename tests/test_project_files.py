@@ -1,6 +1,7 @@
 """Install files agree with each other, the README and CI run the same commands, and the CLI fails politely."""
 
 import importlib.util
+import json
 import os
 import re
 import subprocess
@@ -144,16 +145,54 @@ def test_ci_runs_the_readme_test_command():
 
 def test_bootstrap_test_commands():
     mod = bootstrap()
-    cmds = mod.test_commands(Path("PY"))
-    assert cmds[0][:4] == ["PY", "-m", "ruff", "check"]
-    assert ["PY", "-m", "rlkit", "course", "build", "--check"] in cmds
-    (pytest_cmd,) = [c for c in cmds if c[1:3] == ["-m", "pytest"]]
-    assert "tests" in pytest_cmd and "solutions" in pytest_cmd and "--nbval-lax" in pytest_cmd
-    # build --check runs before the slow pytest run
-    assert cmds.index(["PY", "-m", "rlkit", "course", "build", "--check"]) < cmds.index(pytest_cmd)
+    tiers = mod.test_tiers(Path("PY"))
+    assert [name for name, _, _ in tiers] == ["lint", "unit", "corpus", "nbval", "grading"]
+    cmds = dict((name, c) for name, _, c in tiers)
+    assert cmds["lint"] == [["PY", "-m", "ruff", "check", "."], ["PY", "-m", "rlkit", "course", "build", "--check"]]
+    (nbval,) = cmds["nbval"]
+    assert nbval[1:4] == ["-m", "pytest", "solutions"] and "--nbval-lax" in nbval
+    for name in ("unit", "corpus", "grading"):
+        (cmd,) = cmds[name]
+        assert cmd[1:3] == ["-m", "pytest"] and "solutions" not in cmd and "--nbval-lax" not in cmd
+    assert mod.test_commands(Path("PY")) == [c for _, _, cs in tiers for c in cs]
 
 
-def test_bootstrap_test_runs_every_command_in_the_smoke_budget_strictly(monkeypatch):
+def _tier_of_each_file(mod) -> dict[str, list[str]]:
+    """Test file -> the tiers whose pytest commands name it."""
+    seen: dict[str, list[str]] = {}
+    for name, _, commands in mod.test_tiers(Path("PY")):
+        for cmd in commands:
+            for arg in cmd:
+                if arg.startswith("tests/") or arg == "tests":
+                    seen.setdefault(arg, []).append(name)
+    return seen
+
+
+def test_every_test_file_is_in_exactly_one_tier():
+    mod = bootstrap()
+    seen = _tier_of_each_file(mod)
+    files = {f"tests/{p.name}" for p in (ROOT / "tests").glob("test_*.py")}
+    assert set(seen) == files, f"in no tier: {sorted(files - set(seen))}; not a test file: {sorted(set(seen) - files)}"
+    assert {f: t for f, t in seen.items() if len(t) != 1} == {}
+    assert seen["tests/test_grader.py"] == ["corpus"] and seen["tests/test_grade_nb02.py"] == ["grading"]
+    assert seen["tests/test_project_files.py"] == ["unit"]
+    # every pattern still names a file: a renamed grader test would otherwise drop silently into `unit`
+    for tier, patterns in mod.TIER_PATTERNS.items():
+        for pattern in patterns:
+            assert any(mod.fnmatch(Path(f).name, pattern) for f in files) or "*" in pattern, (tier, pattern)
+
+
+def test_a_new_test_file_lands_in_one_tier(tmp_path):
+    mod = bootstrap()
+    for name in ("test_something_new.py", "test_grader.py", "test_corpus_extra.py", "test_grade_nb10.py"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "helper.py").write_text("")
+    assert mod.tier_files(tmp_path) == {"unit": ["tests/test_something_new.py"],
+                                        "corpus": ["tests/test_corpus_extra.py", "tests/test_grader.py"],
+                                        "grading": ["tests/test_grade_nb10.py"]}
+
+
+def test_bootstrap_test_runs_every_command_in_the_smoke_budget_strictly(monkeypatch, capsys):
     mod = bootstrap()
     calls = []
     monkeypatch.setattr(mod, "ensure_env", lambda: Path("PY"))
@@ -164,6 +203,11 @@ def test_bootstrap_test_runs_every_command_in_the_smoke_budget_strictly(monkeypa
     for _, env in calls:
         assert env["RLKIT_BUDGET"] == "smoke" and env["RLKIT_STRICT_CHECKS"] == "1"
         assert env["MPLBACKEND"]
+    out = capsys.readouterr().out
+    for i, (name, title, _) in enumerate(mod.test_tiers(Path("PY")), 1):
+        assert re.search(rf"=== tier {i}/5: {title} \({name}\) passed in \d+\.\d s", out), name
+        assert re.search(rf"^{i} {title} \({name}\) +\d+\.\d +(\d+%|-)  passed$", out, re.MULTILINE), name
+    assert re.search(r"^total +\d+\.\d +(100%|-)  passed$", out, re.MULTILINE)
 
 
 def test_bootstrap_stops_at_the_first_failure(monkeypatch, capsys):
@@ -172,7 +216,81 @@ def test_bootstrap_stops_at_the_first_failure(monkeypatch, capsys):
     monkeypatch.setattr(mod, "ensure_env", lambda: Path("PY"))
     monkeypatch.setattr(mod, "run", lambda cmd, **kw: calls.append(cmd) or 3)
     assert mod.main(["test"]) == 3
-    assert len(calls) == 1 and "FAILED (exit 3)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert len(calls) == 1 and "FAILED (exit 3)" in out
+    assert re.search(r"^1 lint and build check \(lint\) .*failed \(exit 3\)$", out, re.MULTILINE)
+    assert "not run (an earlier tier failed): unit, corpus, nbval, grading" in out
+
+
+def test_bootstrap_stops_at_the_first_failing_tier_and_keeps_the_rows_so_far(monkeypatch, capsys):
+    mod = bootstrap()
+    calls = []
+    monkeypatch.setattr(mod, "ensure_env", lambda: Path("PY"))
+    monkeypatch.setattr(mod, "run", lambda cmd, **kw: calls.append(cmd) or (1 if "tests/test_grader.py" in cmd else 0))
+    assert mod.main(["test"]) == 1
+    out = capsys.readouterr().out
+    assert len(calls) == 4  # ruff, build --check, unit, corpus
+    assert re.search(r"^2 unit tests \(unit\) .*  passed$", out, re.MULTILINE)
+    assert re.search(r"^3 grader corpus \(corpus\) .*  failed \(exit 1\)$", out, re.MULTILINE)
+    assert re.search(r"^total .*  failed$", out, re.MULTILINE)
+    assert "not run (an earlier tier failed): nbval, grading" in out
+
+
+def test_bootstrap_runs_one_tier_with_extra_pytest_args(monkeypatch, capsys):
+    mod = bootstrap()
+    calls = []
+    monkeypatch.setattr(mod, "ensure_env", lambda: Path("PY"))
+    monkeypatch.setattr(mod, "run", lambda cmd, **kw: calls.append(cmd) or 0)
+    unit = dict((n, c) for n, _, c in mod.test_tiers(Path("PY")))["unit"]
+    assert mod.main(["test", "--tier", "unit", "--", "-k", "seeding"]) == 0
+    assert calls == [[*unit[0], "-k", "seeding"]]
+    calls.clear()
+    assert mod.main(["test", "--tier=lint,corpus"]) == 0
+    assert [c[2] for c in calls] == ["ruff", "rlkit", "pytest"]
+    assert "=== tier 3/5: grader corpus (corpus) passed" in capsys.readouterr().out
+    assert mod.main(["test", "--tier", "nonsense"]) == 2
+    assert "the tiers are: lint, unit, corpus, nbval, grading" in capsys.readouterr().out
+    assert mod.main(["test", "--bogus"]) == 2
+
+
+def test_bootstrap_test_list_prints_the_tiers(capsys):
+    assert bootstrap().main(["test", "--list"]) == 0
+    out = capsys.readouterr().out
+    assert "tests/test_grader.py" in out and out.index("corpus") < out.index("nbval") < out.index("grading")
+
+
+def test_bootstrap_test_in_the_student_bundle_says_what_it_runs(monkeypatch, capsys, tmp_path):
+    mod = bootstrap()
+    calls = []
+    monkeypatch.setattr(mod, "ROOT", tmp_path)  # a bundle: no solutions/
+    monkeypatch.setattr(mod, "ensure_env", lambda: Path("PY"))
+    monkeypatch.setattr(mod, "run", lambda cmd, **kw: calls.append(cmd) or 0)
+    assert mod.main(["test"]) == 0
+    assert calls == [["PY", "-m", "rlkit", "doctor"], ["PY", "-m", "pytest", "tests", "-p", "no:cacheprovider"]]
+    out = capsys.readouterr().out
+    assert out.startswith("student bundle: running the setup doctor and the bundle's own tests")
+    assert re.search(r"^2 bundle tests \(bundle\) .*  passed$", out, re.MULTILINE)
+
+
+def test_readme_ci_section_documents_the_tiers():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    ci = text[text.index("\n## CI"):]
+    assert "python3 bootstrap.py test --tier unit" in ci
+    for name in bootstrap().TIERS:
+        assert f"`{name}`" in ci, name
+
+
+def test_bootstrap_lab_turns_the_jupyter_news_prompt_off(monkeypatch, tmp_path):
+    mod = bootstrap()
+    started = []
+    monkeypatch.setattr(mod, "VENV", tmp_path)
+    monkeypatch.delenv("JUPYTERLAB_DIR", raising=False)
+    monkeypatch.setattr(mod, "ensure_env", lambda: Path("PY"))
+    monkeypatch.setattr(mod.subprocess, "call", lambda cmd, **kw: started.append(cmd) or 0)
+    assert mod.main(["lab"]) == 0 and started[0][:3] == ["PY", "-m", "jupyterlab"]
+    # JupyterLab reads {sys.prefix}/share/jupyter/lab/settings/overrides.d/*.json (jupyterlab_server)
+    path = tmp_path / "share" / "jupyter" / "lab" / "settings" / "overrides.d" / "rlkit.json"
+    assert json.loads(path.read_text()) == {"@jupyterlab/apputils-extension:notification": {"fetchNews": "false"}}
 
 
 def test_bootstrap_usage(capsys):

@@ -162,6 +162,35 @@ def test_readme_tells_students_the_two_commands(bundle):
     assert "python3 bootstrap.py lab" in text and "python3 bootstrap.py test" in text
 
 
+def test_readme_describes_the_three_budgets(bundle):
+    out, _ = bundle
+    text = (out / "README.md").read_text()
+    assert "RLKIT_BUDGET" in text and "rlkit/budget.py" in text
+    for name in ("`full`", "`grade`", "`smoke`"):
+        assert f"| {name}" in text, name
+    assert "autograder" in text and "about a minute" in text
+
+
+def test_bundle_bootstrap_says_what_it_runs_and_quiets_lab(bundle, monkeypatch, capsys, tmp_path):
+    out, _ = bundle
+    spec = importlib.util.spec_from_file_location("bundle_bootstrap_main", out / "bootstrap.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    calls = []
+    monkeypatch.setattr(mod, "ensure_env", lambda: Path("py"))
+    monkeypatch.setattr(mod, "run", lambda cmd, **kw: calls.append(cmd) or 0)
+    assert mod.main(["test"]) == 0
+    assert capsys.readouterr().out.startswith("student bundle: running the setup doctor and the bundle's own tests")
+    assert [c[2] for c in calls] == ["rlkit", "pytest"]
+    # `bootstrap.py lab` in the bundle writes the same JupyterLab override: no Jupyter news prompt
+    monkeypatch.setattr(mod, "VENV", tmp_path)
+    monkeypatch.delenv("JUPYTERLAB_DIR", raising=False)
+    monkeypatch.setattr(mod.subprocess, "call", lambda cmd, **kw: 0)
+    assert mod.main(["lab"]) == 0
+    written = tmp_path / "share/jupyter/lab/settings/overrides.d/rlkit.json"
+    assert '"fetchNews": "false"' in written.read_text()
+
+
 def test_bundle_bootstrap_runs_setup_checks_only(bundle):
     out, _ = bundle
     spec = importlib.util.spec_from_file_location("bundle_bootstrap", out / "bootstrap.py")
@@ -240,6 +269,40 @@ def test_release_leaves_out_every_instructor_only_path(tmp_path, monkeypatch):
     release(out)
     assert (out / "rlkit/grading/hidden/nb01_spinning_up_concepts.py").exists()
     assert hidden_leaks(out)
+
+
+# ------------------------------------------------------------------ no function in the bundle passes an exercise
+
+PLANTED = "rlkit.planted_answer_key."  # a copy of the answer key planted in the edition: the search must find it
+# the notebooks whose function exercises have reference versions in rlkit/answer_key/
+ANSWERED = ("02_policy_gradient", "03_ppo", "08_reward_design_hammer", "09_go2_lab")
+
+
+def test_no_public_function_of_the_student_edition_passes_a_graded_exercise(tmp_path):
+    """Behaviour, not text: every public function of every module of the student edition is tried, as the
+    exercise's function, on every hidden unit check whose probes can call it (tests/leak_search.py); none may
+    pass. The same run searches a copy of the answer key planted in the edition, which must pass every
+    function check of the notebooks it answers: the search is not vacuous."""
+    from leak_search import find_leaks
+
+    edition = tmp_path / "edition"
+    release_mod.copy_student_rlkit(edition / "rlkit")
+    shutil.copytree(ROOT / "rlkit" / "answer_key", edition / "rlkit" / "planted_answer_key",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    found = find_leaks(edition, [p.stem for p in iter_course_notebooks(SOLUTIONS)])
+
+    assert found["import_errors"] == {}, f"modules of the student edition that do not import: {found['import_errors']}"
+    assert found["uncalled"] == [], f"probes that never call their exercise's function: {found['uncalled']}"
+    assert all(k.rsplit("/", 1)[1] == "weights" or re.fullmatch(r"q\d+", k.rsplit("/", 1)[1])
+               for k in found["skipped"]), found["skipped"]  # only answers and weights are not functions
+    shipped = [(check, fn) for check, fn, _ in found["leaks"] if not fn.startswith(PLANTED)]
+    assert shipped == [], (
+        f"public functions of the student edition pass graded exercises in place of the student's: {shipped}; "
+        "move the reference versions into rlkit/answer_key/ and let the code that needs them take them from "
+        "the caller or the answer key (rlkit.resolve.resolve, as rlkit/envs/go2_rewards.py does)")
+    planted = {check for check, fn, _ in found["leaks"] if fn.startswith(PLANTED)}
+    answered = {k for k in found["tasks"] if k.split("/")[0] in ANSWERED}
+    assert answered and answered <= planted, f"the search missed the planted answer key on {sorted(answered - planted)}"
 
 
 # ------------------------------------------------------------------ the bundle runs on its own

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from rlkit.algos.pg_math import policy_gradient_loss, reinforce_targets
+from rlkit.answer_key.pg_math import policy_gradient_loss, reinforce_targets
 from rlkit.onpolicy.presets import preset
 from rlkit.onpolicy.vpg import VPGConfig, train_vpg
 
@@ -22,7 +22,7 @@ def test_reinforce_with_baseline_solves_cartpole_on_two_of_three_seeds():
     assert sum(s is not None for s in solved) >= 2, solved
 
 
-def test_a_sign_error_in_the_loss_unlearns():
+def test_a_sign_error_in_the_loss_unlearns(reference_answers):
     """Gradient ascent on -J: the policy gets worse than random, the signal a grader relies on."""
     def wrong_sign(log_prob, weights):
         return (log_prob * weights.detach()).mean()
@@ -33,7 +33,7 @@ def test_a_sign_error_in_the_loss_unlearns():
     assert bad.final_eval.mean < 30 < 200 < good.final_eval.mean, (bad.final_eval.mean, good.final_eval.mean)
 
 
-def test_vpg_logs_its_diagnostics_and_takes_one_policy_step_per_batch():
+def test_vpg_logs_its_diagnostics_and_takes_one_policy_step_per_batch(reference_answers):
     from rlkit.logger import Logger
 
     logger = Logger(None)

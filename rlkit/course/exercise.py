@@ -18,13 +18,27 @@ from rlkit.budget import Budget
 from rlkit.course.serialize import is_opaque
 
 
+@dataclass(frozen=True)
+class Harness:
+    """Where a training probe runs when the grader, not the notebook, must do the training: a fresh kernel that
+    holds only the student's ``pieces`` (names defined by the answer cells, see :mod:`rlkit.course.pieces`),
+    then the grader's ``setup`` code (its recipe: which trainer, which config); ``workers`` probes of one
+    check may train at once, each in its own kernel (1 for envs that use both cores themselves)."""
+
+    pieces: tuple[str, ...]
+    setup: str = ""
+    workers: int = 1
+
+
 @dataclass
 class Probe:
-    """An expression the grader evaluates in the student's namespace; ``inputs`` is bound to ``inputs``."""
+    """An expression the grader evaluates in the student's namespace; ``inputs`` is bound to ``inputs``.
+    With a ``harness`` the namespace is the harness kernel's (the student's pieces only)."""
 
     code: str
     inputs: dict[str, Any] = field(default_factory=dict)
     label: str = ""
+    harness: Harness | None = None
 
 
 @dataclass
@@ -43,6 +57,13 @@ class ProbeResult:
     def error_line(self) -> str:
         where = f" ({self.where})" if self.where else ""
         return f"{self.error_type}: {self.error}{where}"
+
+
+# An Outcome detail: the notebook's self-check prints the message of this pass, not only "PASS" (a pass that
+# says something a student must not miss: only the form was checked, or the number a run reached).
+SHOW_ON_PASS = "show_on_pass"
+# The pass message of a self-check that checks only the form of multiple-choice answers.
+FORM_ONLY = "answers well formed; correctness is graded"
 
 
 @dataclass
@@ -203,12 +224,13 @@ def seeds_training_check(
     to_policy: Callable[[Any], tuple[Callable[[np.ndarray], Any], dict[str, list[float]] | None]],
     env_id: str,
     threshold: float,
-    reference: str,
+    reference: str | Mapping[str, str] | None,
     seeds: Callable[[Budget], Sequence[int]],
     n_eval: int = 10,
     condition: str = "",
     evaluator: Callable[[Callable[[np.ndarray], Any], list[int]], float] | None = None,
     score_label: str = "mean eval return",
+    harness: Harness | None = None,
     **details: Any,
 ) -> Make:
     """A training check: train on several seeds in the student's kernel, evaluate each policy here.
@@ -219,13 +241,17 @@ def seeds_training_check(
     episodes with seeds from the grader's generator, so the verdict never depends on the student's numbers;
     full marks when two thirds of the seeds (rounded up) reach ``threshold``, partial credit below.
     ``evaluator(policy, eval_seeds) -> score`` replaces the mean return on ``env_id`` (e.g. a Go2 walking
-    speed); ``score_label`` names the score in the feedback.
+    speed); ``score_label`` names the score in the feedback. With a ``harness`` the probes train in the
+    grader's kernel from the student's pieces alone (``probe_code`` is then the grader's recipe), never in the
+    notebook's. Two seeds that return the same policy bit for bit get no credit: it did not come from
+    training on those seeds.
     """
     from rlkit.evaluation import evaluate
 
     def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Verify]:
-        seed_list = [int(s) for s in seeds(budget)]
-        probes = [Probe(probe_code, inputs(budget, s), label=f"seed {s}") for s in seed_list]
+        # as many training seeds as the budget says, drawn by the grader (the student cannot tune for them)
+        seed_list = [int(s) for s in rng.integers(1, 10**6, size=len(list(seeds(budget))))]
+        probes = [Probe(probe_code, inputs(budget, s), label=f"seed {s}", harness=harness) for s in seed_list]
         eval_seeds = [int(s) for s in rng.integers(10**6, 10**7, size=n_eval)]
         required = max(1, -(-2 * len(seed_list) // 3))  # ceil(2n / 3)
 
@@ -233,11 +259,28 @@ def seeds_training_check(
             per_seed: dict[str, float] = {}
             curves: dict[str, dict[str, list[float]]] = {}
             notes = []
+            errors = {res.error_line for res in results if not res.ok}
+            if len(errors) == 1 and all(not res.ok for res in results):  # one cause (a stub, a rule): say it once
+                res = results[0]
+                not_started = res.error_type == "NotImplementedError"
+                message = ("not answered yet (the stub still raises NotImplementedError)" if not_started
+                           else f"training failed on every seed: {res.error_line}")
+                nan_seeds = {str(s): float("nan") for s in seed_list}
+                return Outcome(0.0, message, {"per_seed_returns": nan_seeds, "curves": {}, "reference": reference,
+                                              "threshold": threshold})
+            fingerprints: dict[int, int] = {}
             for seed, res in zip(seed_list, results):
                 per_seed[str(seed)] = float("nan")
                 if not res.ok:
                     notes.append(f"seed {seed}: {res.error_line}")
                     continue
+                twin = fingerprints.get(policy_fingerprint(res.value))
+                if twin is not None:
+                    notes.append(f"seed {seed} returned the very policy of seed {twin}, bit for bit: a policy that "
+                                 "does not depend on the seed did not come from training on it (no credit)")
+                    per_seed[str(twin)] = float("nan")
+                    continue
+                fingerprints[policy_fingerprint(res.value)] = seed
                 try:
                     policy, curve = to_policy(res.value)
                     if evaluator is not None:
@@ -264,6 +307,21 @@ def seeds_training_check(
         return probes, verify
 
     return make
+
+
+def policy_fingerprint(value: Any) -> int:
+    """A hash of the policy's parameters in what a training probe returned (an export's ``state_dict``, else
+    the first element of a pair, else the value), to spot seeds that returned the same policy."""
+    import hashlib
+
+    from rlkit.course.serialize import encode
+
+    if isinstance(value, dict) and "state_dict" in value:
+        value = value["state_dict"]
+    elif isinstance(value, list | tuple) and value:
+        value = value[0]
+    text = repr(encode(value)).encode()
+    return int(hashlib.sha256(text).hexdigest()[:15], 16)
 
 
 def exported_policy(value: Any, producer: str = "the training function") -> tuple[Any, dict[str, list[float]] | None]:
@@ -296,7 +354,7 @@ def answers_form_check(variable: str, choices: Mapping[str, Sequence[str]], exam
             bad = [q for q, allowed in choices.items() if answers[q].strip().lower() not in allowed]
             if bad:
                 return Outcome.failed("; ".join(f"{q}: answer with one of {list(choices[q])}" for q in bad) + ".")
-            return Outcome.passed()
+            return Outcome.passed(FORM_ONLY, **{SHOW_ON_PASS: True})  # PASS must not read as "right"
 
         return [Probe(variable)], verify
 

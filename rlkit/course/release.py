@@ -13,9 +13,10 @@ from pathlib import Path
 from rlkit.course.build import student_notebook
 from rlkit.course.notebook import REPO_ROOT, SOLUTIONS_DIR, dumps_notebook, iter_course_notebooks, read_notebook
 
-# Paths under rlkit/ that students never get: the hidden checks, and algos/, the reference implementations of
-# what students write in the notebooks (reward-to-go, GAE, policy-gradient and PPO losses, ...).
-INSTRUCTOR_ONLY: tuple[str, ...] = ("grading/hidden", "algos")
+# Paths under rlkit/ that students never get: the hidden checks, and answer_key/, the reference versions of
+# what students write in the notebooks (reward-to-go, GAE, policy-gradient and PPO losses, the hammer's and
+# the Go2's reward terms, the Go2's observation, ...).
+INSTRUCTOR_ONLY: tuple[str, ...] = ("grading/hidden", "answer_key")
 INSTALL_FILES = ("pyproject.toml", "requirements.lock", "environment.yml", "bootstrap.py")
 
 STUDENT_README = """# rlkit: a deep-RL course, student edition
@@ -35,8 +36,19 @@ Work through the notebooks in order. Each exercise has a one-line `check("...")`
 FAIL with a hint. Your instructor grades the notebook with hidden checks on new inputs, and for training
 exercises trains your code on several seeds and evaluates the resulting policy.
 
-Budgets: notebooks run with `RLKIT_BUDGET=full` by default (the wall time is stated at the top of each
-notebook); `RLKIT_BUDGET=smoke` runs a notebook end to end in about a minute to try things out.
+Budgets: every notebook runs under one of three compute budgets, chosen by the environment variable
+`RLKIT_BUDGET` and read in the cell tagged `parameters` at the top of the notebook (all three are defined in
+`rlkit/budget.py`):
+
+| budget | who uses it | what it promises |
+|---|---|---|
+| `full` (the default) | you | reaches the results the notebook states, in the wall time stated at its top |
+| `grade` | the autograder | each training check in a few minutes, over several seeds (your grade uses it) |
+| `smoke` | quick tries (and CI) | the whole notebook in about a minute: proves the code runs, not that it learns |
+
+To change it for one notebook, edit `BUDGET = ...` in its parameters cell; for every notebook, start
+JupyterLab with the variable set: `RLKIT_BUDGET=smoke python3 bootstrap.py lab` (PowerShell:
+`$env:RLKIT_BUDGET = "smoke"; py bootstrap.py lab`).
 """
 
 BUNDLE_TEST = '''"""Checks that this student bundle is complete: rlkit imports, every public check loads."""

@@ -16,7 +16,8 @@ One control step (50 Hz by default):
 3. numpy builds a :class:`Go2State` for the whole batch (base velocities in the body frame, projected
    gravity, joints, torques, feet, contacts), then the reward (a weighted sum of the terms in
    :mod:`rlkit.envs.go2_rewards`, each logged in ``infos["reward_terms"]``) and the observation
-   (``observation_fn(state) -> (N, D)``; default :func:`default_observation`, 48-D).
+   (``observation_fn(state) -> (N, D)``; by default the 48-D observation of notebook 09's exercise 2, see
+   :func:`resolve_observation`).
 
 Orders (the bundled ``assets/go2.xml`` uses one order for qpos, qvel and actuators): legs ``LEGS`` = FR,
 FL, RR, RL; per leg hip (abduction), thigh, calf. ``Go2State.joint_pos`` and the action always follow the
@@ -42,7 +43,7 @@ if sys.platform.startswith("linux"):
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco is imported
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, ClassVar
@@ -54,7 +55,15 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
 
-from rlkit.envs.go2_rewards import REWARD_TERMS, RewardParams, combine_rewards, reward_weights, update_air_time
+from rlkit.envs.go2_rewards import (
+    TERM_NAMES,
+    RewardParams,
+    combine_rewards,
+    resolve_reward_terms,
+    reward_weights,
+    update_air_time,
+)
+from rlkit.resolve import resolve
 
 __all__ = [
     "ASSET_PATH",
@@ -67,12 +76,12 @@ __all__ = [
     "Go2Env",
     "Go2State",
     "Go2VecEnv",
-    "default_observation",
     "go2_config",
     "load_model",
     "make_go2_env",
     "make_go2_vec_env",
     "parse_go2_id",
+    "resolve_observation",
 ]
 
 GO2_PREFIX = "go2:"
@@ -176,7 +185,7 @@ def go2_config(
     physics: str = "legged_gym",
     commands: str | Sequence[Sequence[float]] = "omni",
     reward: str | Mapping[str, float] | None = None,
-    known_terms: Mapping[str, Any] | None = None,
+    known_terms: Iterable[str] | None = None,
     **overrides: Any,
 ) -> Go2Config:
     """A :class:`Go2Config` from named presets, with any field overridden.
@@ -184,7 +193,7 @@ def go2_config(
     physics: a ``PHYSICS_PRESETS`` name (gains, default pose, action scale, timestep, decimation).
     commands: a ``COMMAND_PRESETS`` name ("omni", "x", "y", "yaw", "forward", "stand") or three (lo, hi).
     reward: a ``go2_rewards.REWARD_PRESETS`` name ("legged_gym", "playground", "minimal") or a weights dict.
-    known_terms: the term names the weights may use (default the library's ``REWARD_TERMS``; add your own
+    known_terms: the term names the weights may use (default ``go2_rewards.TERM_NAMES``; add your own
         terms' names when you pass ``reward_fns`` to the env).
     """
     ranges = COMMAND_PRESETS[commands] if isinstance(commands, str) else tuple(tuple(r) for r in commands)
@@ -358,20 +367,23 @@ def projected_gravity(q: np.ndarray) -> np.ndarray:
     return -np.stack([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)], axis=1)
 
 
-def default_observation(s: Go2State) -> np.ndarray:
-    """The 48-D policy observation of legged_gym / Playground, in SI units (rlkit's PPO normalizes them):
-
-    base linear velocity (3, body frame), base angular velocity (3, body frame), projected gravity (3),
-    command (3), joint positions - default pose (12), joint velocities (12), last action (12).
-    """
-    return np.concatenate(
-        [s.base_lin_vel, s.base_ang_vel, s.projected_gravity, s.command, s.joint_pos - s.default_pose,
-         s.joint_vel, s.action],
-        axis=1,
-    ).astype(np.float32)
-
-
 ObservationFn = Callable[[Go2State], np.ndarray]
+OBSERVATION_REFERENCE = "rlkit.answer_key.go2"  # where the reference 48-D observation lives (instructor-only)
+
+
+def resolve_observation(observation_fn: ObservationFn | None = None) -> ObservationFn:
+    """``observation_fn``, or where it is None the 48-D observation of legged_gym / Playground that notebook
+    09 asks for (base linear and angular velocity, projected gravity, command, joint positions - default pose,
+    joint velocities, last action) from the instructor-only answer key where asked for (``"reference"``, or
+    None with the switch ``RLKIT_REFERENCE_ANSWERS=1``; see :mod:`rlkit.resolve`); None otherwise is a
+    TypeError that says to pass your own, in every install."""
+    return resolve(
+        ["observation"], {"observation": observation_fn}, OBSERVATION_REFERENCE, "the Go2 env",
+        explain=lambda missing: "the Go2 env needs an observation function: the 48-D observation(state) is what "
+                                "you write in notebook 09 (exercise 2); pass observation_fn=observation (your "
+                                "function) to Go2VecEnv, evaluate_go2, forward_eval, go2_video_frames or train_go2 "
+                                "(a policy trained on the 48-D layout, like data/go2/joystick_policy.npz, needs it)",
+    )["observation"]
 
 
 # -- the vector env -------------------------------------------------------------------------------------
@@ -411,9 +423,10 @@ class Go2VecEnv(gym.vector.VectorEnv):
         self.config = cfg
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
-        self.observation_fn = observation_fn or default_observation
-        self.reward_fns = {**REWARD_TERMS, **dict(reward_fns or {})}  # your own terms replace or add to the library
-        self.weights = reward_weights(dict(cfg.reward), known=self.reward_fns)
+        self.observation_fn = resolve_observation(observation_fn)
+        mine = dict(reward_fns or {})  # your own terms replace or add to the library's
+        self.weights = reward_weights(dict(cfg.reward), known={*TERM_NAMES, *mine})
+        self.reward_fns = resolve_reward_terms(self.weights, mine)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
 
         model = load_model(cfg.model_path, cfg.collisions)

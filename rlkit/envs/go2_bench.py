@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rlkit.envs.go2 import Go2Config, Go2VecEnv
+from rlkit.envs.go2 import Go2Config, Go2VecEnv, ObservationFn
 
 __all__ = ["DEFAULT_VARIANTS", "go2_throughput"]
 
@@ -60,13 +60,17 @@ def go2_throughput(
     variants: Mapping[str, Mapping[str, Any]] | Sequence[str] | None = None,
     seed: int = 0,
     log: Callable[[str], None] = print,
+    observation_fn: ObservationFn | None = None,
+    reward_fns: Mapping[str, Callable[..., np.ndarray]] | None = None,
 ) -> dict[str, Any]:
     """Env steps/s (robot control steps per second) of ``num_envs`` Go2 robots under uniform random actions.
 
     ``steps`` env steps (``steps // num_envs`` batched calls) per row and round, after 20 warm-up calls;
     ``variants`` maps row names to config changes (default :data:`DEFAULT_VARIANTS`; a list picks names
     from it). Prints a table of medians over ``rounds`` and returns ``{row: {"steps_per_s", "rates",
-    "steps_per_cpu_s", "physics_fraction"}}`` plus the settings and the load average.
+    "steps_per_cpu_s", "physics_fraction"}}`` plus the settings and the load average. ``observation_fn`` and
+    ``reward_fns``: the observation and reward terms of notebook 09 (yours; ``rlkit bench go2`` takes the
+    answer key's with the switch ``RLKIT_REFERENCE_ANSWERS=1``, see :mod:`rlkit.resolve`).
     """
     base = config if config is not None else Go2Config()
     if variants is None:
@@ -78,7 +82,8 @@ def go2_throughput(
     calls = max(steps // num_envs, 1)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1.0, 1.0, (64, num_envs, 12)).astype(np.float32)
-    envs = {name: Go2VecEnv(num_envs, replace(base, **changes), seed=seed) for name, changes in rows.items()}
+    envs = {name: Go2VecEnv(num_envs, replace(base, **changes), seed=seed, observation_fn=observation_fn,
+                            reward_fns=reward_fns) for name, changes in rows.items()}
     for env in envs.values():
         env.reset(seed=seed)
         _time_env(env, actions, 20)
@@ -111,5 +116,8 @@ def go2_throughput(
     return out
 
 
-if __name__ == "__main__":  # python -m rlkit.envs.go2_bench
-    go2_throughput()
+if __name__ == "__main__":  # python -m rlkit.envs.go2_bench (as `rlkit bench go2`: the answer key's functions)
+    from rlkit.resolve import use_reference_answers
+
+    with use_reference_answers():
+        go2_throughput()

@@ -5,6 +5,13 @@
 default pose without reset noise, with a deterministic ``policy`` (an (N, D) observation batch -> (N, 12)
 actions). A robot that falls stops being recorded. Everything is seeded, so the same policy gives the
 same numbers.
+
+The policy sees the robots through ``observation_fn``, the observation it was trained on: your 48-D
+``observation`` from notebook 09 for the course's policies (``data/go2/joystick_policy.npz``, what
+``train_go2`` trains). Left out, it is an error that asks for yours, in every install; the answer key's 48-D
+observation (instructor-only) only where asked for (``observation_fn="reference"`` or the switch
+``RLKIT_REFERENCE_ANSWERS=1``, see :mod:`rlkit.resolve`). No reward is computed (the evaluation
+measures tracking, not the return), so no reward term is needed.
 """
 
 from __future__ import annotations
@@ -105,15 +112,16 @@ def evaluate_go2(
 ) -> Go2EvalResult:
     """Run ``policy`` on one robot per row of ``commands`` (default ``EVAL_COMMANDS``, 12 robots) for ``seconds``.
 
-    ``config`` is the training config (its observation, gains, timestep); the evaluation holds commands
-    fixed, starts at the default pose facing +x (with ``reset_noise``, plus the config's joint and velocity
-    noise drawn from ``seed``, so that robots with the same command differ), and never truncates.
+    ``config`` is the training config (its gains, timestep, reset noise); ``observation_fn`` the observation
+    the policy was trained on (see the module docstring). The evaluation holds commands fixed, starts at the
+    default pose facing +x (with ``reset_noise``, plus the config's joint and velocity noise drawn from
+    ``seed``, so that robots with the same command differ), computes no reward and never truncates.
     """
     cmds = EVAL_COMMANDS if commands is None else np.asarray(commands, dtype=np.float64).reshape(-1, 3)
     base = config if config is not None else Go2Config()
     steps = round(seconds / base.control_dt)
     noise = {} if reset_noise else {"reset_joint_noise": 0.0, "reset_velocity_noise": 0.0}
-    cfg = replace(base, resample_seconds=None, random_yaw=False,
+    cfg = replace(base, resample_seconds=None, random_yaw=False, reward={},
                   episode_seconds=max(base.episode_seconds, seconds + 1.0), **noise)
     env = Go2VecEnv(len(cmds), cfg, observation_fn=observation_fn, seed=seed)
     env.set_commands(cmds)

@@ -12,6 +12,14 @@ and logs every weighted term ``dt * w_k * r_k`` separately. Penalties are positi
 negative weights. Notation: c = command (vx, vy, yaw rate), v_b / w_b = base linear / angular velocity in
 the body frame, g_b = gravity projected into the body frame, q0 = default pose, sigma = tracking_sigma.
 
+Five terms are what students write in notebook 09 (``STUDENT_TERMS``: ``tracking_lin_vel``,
+``tracking_ang_vel``, ``feet_air_time``, ``foot_clearance``, ``action_rate``; their formulas are in the
+notebook). This module ships the others (``REWARD_TERMS``) and every term's name (``TERM_NAMES``); the env
+takes the five from its ``reward_fns`` (:func:`resolve_reward_terms`): a needed term that is not given is an
+error that says what to pass, in every install. The instructor-only ``rlkit.answer_key.go2`` is used only
+where asked for (``"reference"`` as a term's value, or the switch ``RLKIT_REFERENCE_ANSWERS=1``; see
+:mod:`rlkit.resolve`).
+
 Sources of the formulas and scales (see ../shared/reference/go2_and_reward_design.md): legged_gym /
 unitree_rl_gym ``legged_robot.py`` and ``go2_config.py`` (LG), MuJoCo Playground ``go1/joystick.py`` (PG),
 Genesis ``go2_train.py`` and mjlab's velocity task.
@@ -19,11 +27,13 @@ Genesis ``go2_train.py`` and mjlab's velocity task.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from rlkit.resolve import REFERENCE, answer_key_available, reference_answers_on, resolve
 
 if TYPE_CHECKING:
     from rlkit.envs.go2 import Go2State
@@ -32,8 +42,11 @@ __all__ = [
     "DEFAULT_REWARD_WEIGHTS",
     "REWARD_PRESETS",
     "REWARD_TERMS",
+    "STUDENT_TERMS",
+    "TERM_NAMES",
     "RewardParams",
     "combine_rewards",
+    "resolve_reward_terms",
     "reward_weights",
     "update_air_time",
 ]
@@ -94,17 +107,6 @@ def update_air_time(
 # -- the terms ------------------------------------------------------------------------------------------
 
 
-def tracking_lin_vel(s: Go2State, p: RewardParams) -> np.ndarray:
-    """exp(-|c_xy - v_b,xy|^2 / sigma): 1 at perfect planar velocity tracking (LG, PG; +1.0)."""
-    err = np.sum(np.square(s.command[:, :2] - s.base_lin_vel[:, :2]), axis=1)
-    return np.exp(-err / p.tracking_sigma)
-
-
-def tracking_ang_vel(s: Go2State, p: RewardParams) -> np.ndarray:
-    """exp(-(c_yaw - w_b,z)^2 / sigma): 1 at perfect yaw-rate tracking (LG, PG; +0.5)."""
-    return np.exp(-np.square(s.command[:, 2] - s.base_ang_vel[:, 2]) / p.tracking_sigma)
-
-
 def lin_vel_z(s: Go2State, p: RewardParams) -> np.ndarray:
     """v_b,z^2: vertical bouncing of the base (LG -2.0, PG -0.5)."""
     return np.square(s.base_lin_vel[:, 2])
@@ -158,30 +160,6 @@ def dof_pos_limits(s: Go2State, p: RewardParams) -> np.ndarray:
     return np.sum(np.clip((mid - half) - q, 0.0, None) + np.clip(q - (mid + half), 0.0, None), axis=1)
 
 
-def action_rate(s: Go2State, p: RewardParams) -> np.ndarray:
-    """|a_t - a_{t-1}|^2: jerky actions (LG, PG -0.01)."""
-    return np.sum(np.square(s.action - s.last_action), axis=1)
-
-
-def feet_air_time(s: Go2State, p: RewardParams) -> np.ndarray:
-    """sum over feet touching down now of (swing time - T), only while |c_xy| > threshold (LG +1.0, T 0.5 s).
-
-    Rewards long steps; with T = 0.5 a swing shorter than 0.5 s costs. See :func:`update_air_time`.
-    """
-    per_foot = (s.touchdown_air_time - p.air_time_target) * s.first_contact
-    return np.sum(per_foot, axis=1) * _moving(s, p)
-
-
-def foot_clearance(s: Go2State, p: RewardParams) -> np.ndarray:
-    """sum |h_foot - h*| * sqrt(|v_foot,xy|): moving feet should be at h* above the ground (PG, mjlab -2.0).
-
-    h_foot is the foot's clearance (sphere bottom above the floor), so a planted foot (v = 0) costs nothing
-    and a foot dragged along the ground costs h* per sqrt(m/s).
-    """
-    speed = np.linalg.norm(s.foot_vel[:, :, :2], axis=2)
-    return np.sum(np.abs(s.foot_height - p.foot_clearance_target) * np.sqrt(speed), axis=1)
-
-
 def feet_height(s: Go2State, p: RewardParams) -> np.ndarray:
     """sum over touchdowns of (swing peak height / h* - 1)^2, while moving (PG -0.2)."""
     err = np.square(s.touchdown_peak_height / p.foot_clearance_target - 1.0) * s.first_contact
@@ -228,12 +206,23 @@ def alive(s: Go2State, p: RewardParams) -> np.ndarray:
 
 RewardTerm = Callable[["Go2State", RewardParams], np.ndarray]
 
+# every term's name, in the order of the table of terms; STUDENT_TERMS are the ones notebook 09 asks for
+TERM_NAMES: tuple[str, ...] = (
+    "tracking_lin_vel", "tracking_ang_vel", "lin_vel_z", "ang_vel_xy", "orientation", "upright", "base_height",
+    "torques", "energy", "dof_acc", "dof_vel", "dof_pos_limits", "action_rate", "feet_air_time", "foot_clearance",
+    "feet_height", "foot_slip", "collision", "pose", "similar_to_default", "stand_still", "termination", "alive",
+)
+STUDENT_TERMS: tuple[str, ...] = ("tracking_lin_vel", "tracking_ang_vel", "feet_air_time", "foot_clearance",
+                                  "action_rate")
+REFERENCE_MODULE = "rlkit.answer_key.go2"  # the reference versions of STUDENT_TERMS (instructor-only)
+
+# the library's own terms: every term but the five students write
 REWARD_TERMS: dict[str, RewardTerm] = {
     fn.__name__: fn
     for fn in (
-        tracking_lin_vel, tracking_ang_vel, lin_vel_z, ang_vel_xy, orientation, upright, base_height,
-        torques, energy, dof_acc, dof_vel, dof_pos_limits, action_rate, feet_air_time, foot_clearance,
-        feet_height, foot_slip, collision, pose, similar_to_default, stand_still, termination, alive,
+        lin_vel_z, ang_vel_xy, orientation, upright, base_height, torques, energy, dof_acc, dof_vel,
+        dof_pos_limits, feet_height, foot_slip, collision, pose, similar_to_default, stand_still, termination,
+        alive,
     )
 }
 
@@ -262,21 +251,56 @@ REWARD_PRESETS: dict[str, dict[str, float]] = {
 DEFAULT_REWARD_WEIGHTS: dict[str, float] = dict(REWARD_PRESETS["legged_gym"])
 
 
-def reward_weights(weights: str | Mapping[str, float] | None = None, known: Mapping[str, Any] | None = None,
+def reward_weights(weights: str | Mapping[str, float] | None = None, known: Iterable[str] | None = None,
                    **changes: float) -> dict[str, float]:
     """A validated weights dict: a preset name (default ``"legged_gym"``) or a dict, with ``changes`` applied.
 
-    ``reward_weights("playground", feet_air_time=1.0, energy=0.0)``; unknown term names raise ValueError.
+    ``reward_weights("playground", feet_air_time=1.0, energy=0.0)``; unknown term names (not in ``known``,
+    default ``TERM_NAMES``) raise ValueError.
     """
     base = REWARD_PRESETS["legged_gym" if weights is None else weights] if (
         weights is None or isinstance(weights, str)) else weights
     out = {**dict(base), **changes}
-    names = REWARD_TERMS if known is None else known
+    names = TERM_NAMES if known is None else known
     unknown = sorted(set(out) - set(names))
     if unknown:
         raise ValueError(f"unknown reward terms {unknown}; known: {sorted(names)} (pass your own functions "
                          "as reward_fns={name: fn} to add a term)")
     return {k: float(v) for k, v in out.items()}
+
+
+def resolve_reward_terms(weights: Mapping[str, float], reward_fns: Mapping[str, RewardTerm] | None = None,
+                         ) -> dict[str, RewardTerm]:
+    """The term functions a reward with ``weights`` needs, by name: the library's ``REWARD_TERMS``, your
+    ``reward_fns`` over them (replacing or adding terms), and the terms of ``STUDENT_TERMS`` taken from the
+    instructor-only answer key where asked for: ``"reference"`` as a term's value, or (every one not given)
+    with the switch ``RLKIT_REFERENCE_ANSWERS=1`` on where the answer key is installed.
+
+    Otherwise, in every install, a term of ``STUDENT_TERMS`` with a nonzero weight and no function in
+    ``reward_fns`` is a TypeError that names it and says what to pass.
+    """
+    given = dict(reward_fns or {})
+    asked = [t for t in given if isinstance(given[t], str) and given[t].strip().lower() == REFERENCE]
+    unknown = [t for t in asked if t not in STUDENT_TERMS]
+    if unknown:
+        raise TypeError(f"reward_fns: {unknown} {REFERENCE!r}: only the terms you write ({list(STUDENT_TERMS)}) have "
+                        "reference versions")
+    wanted = [t for t in STUDENT_TERMS if t not in given or t in asked]
+    if not (reference_answers_on() and answer_key_available(REFERENCE_MODULE)):
+        wanted = [t for t in wanted if t in asked or float(weights.get(t, 0.0)) != 0.0]
+
+    def explain(missing: list[str]) -> str:
+        one = len(missing) == 1
+        quoted = ", ".join(repr(t) for t in missing)
+        example = ", ".join(f"{t!r}: {t}" for t in missing)
+        return (f"the Go2 reward term{'' if one else 's'} {quoted} {'is one' if one else 'are ones'} you write in "
+                f"notebook 09 (exercises 3 and 4): pass reward_fns={{{example}, ...}} (your functions, by term "
+                f"name) to Go2VecEnv, train_go2 or train_lesson, or give {'it' if one else 'them'} weight 0")
+
+    student = resolve(wanted, given, REFERENCE_MODULE, "the Go2 env", explain=explain)
+    given = {k: v for k, v in given.items() if k not in asked}  # the "reference" ones are in student now
+    library = {**REWARD_TERMS, **student}
+    return {**{k: library[k] for k in TERM_NAMES if k in library}, **given}
 
 
 def combine_rewards(
@@ -291,10 +315,10 @@ def combine_rewards(
 
     With ``only_positive`` the sum of all terms but ``termination`` is clipped at 0 and the termination
     term is added afterwards (legged_gym's ``only_positive_rewards``; a penalty inside the clip would be
-    lost whenever the other terms are negative). ``terms_fns`` (default ``REWARD_TERMS``) maps names to
-    the functions computing them.
+    lost whenever the other terms are negative). ``terms_fns`` (default :func:`resolve_reward_terms` of
+    ``weights``) maps names to the functions computing them.
     """
-    fns = REWARD_TERMS if terms_fns is None else terms_fns
+    fns = resolve_reward_terms(weights) if terms_fns is None else terms_fns
     n = s.base_pos.shape[0]
     terms: dict[str, np.ndarray] = {}
     total = np.zeros(n)

@@ -24,10 +24,10 @@ learned within 150k steps, and the good weights still drive the nail.
 hand: the reward hack) are scripted baselines to evaluate any weighting with ``evaluate_hammer`` before training.
 
 The reward is a weighted sum of seven named terms (:mod:`rlkit.envs.hammer_rewards`); the weights are a
-dict given to the env, and so are the term functions (``reward_fns``: notebook 08's, by default the
-reference ones of the instructor-only ``rlkit.algos.hammer_rewards``). ``info["reward_terms"]`` holds
-the raw terms, ``info["weighted_terms"]`` the signed weighted ones (they sum to the reward), plus
-``success``, ``nail_depth`` and ``is_success``.
+dict given to the env, and so are the term functions (``reward_fns``: notebook 08's; the reference ones of
+the instructor-only ``rlkit.answer_key.hammer_rewards`` only where asked for, see :mod:`rlkit.resolve`).
+``info["reward_terms"]`` holds the raw terms, ``info["weighted_terms"]`` the signed weighted ones (they sum
+to the reward), plus ``success``, ``nail_depth`` and ``is_success``.
 
 Registered ids (``rlkit.envs.make_env`` / ``gym.make``): ``rlkit/Hammer-v0`` (``GOOD_WEIGHTS``) and
 ``rlkit/HammerBadWeights-v0`` (``BAD_WEIGHTS``); ``register_hammer(id, weights)`` registers your own.
@@ -109,8 +109,9 @@ class HammerEnv(gym.Env[np.ndarray, np.ndarray]):
     """Pick up the hammer, lift its head to the nail and drive the nail in; reward = weighted named terms.
 
     ``weights``: a dict over ``rlkit.envs.hammer_rewards.TERMS`` (missing terms weigh 0; default
-    ``GOOD_WEIGHTS``). ``reward_fns``: the seven term functions by term name (notebook 08's; default: the
-    reference ones, where installed; ``rlkit.envs.hammer_rewards.TERM_SIGNATURES`` lists their arguments).
+    ``GOOD_WEIGHTS``). ``reward_fns``: the seven term functions by term name (notebook 08's; ``"reference"``
+    or the switch ``RLKIT_REFERENCE_ANSWERS=1`` takes the answer key's, where installed;
+    ``rlkit.envs.hammer_rewards.TERM_SIGNATURES`` lists their arguments).
     ``hand_speed``: m/s at action 1. ``grip_rate``: change of the squeeze command per step at grip action 1.
     ``frame_skip``: physics steps per action.
     """

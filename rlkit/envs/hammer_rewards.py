@@ -27,15 +27,16 @@ the nail", and what a policy can satisfy by shoving the hammer along the table u
 and ``overshoot`` are what close that loophole, if their weights are large enough.
 
 The term functions themselves are what students write in notebook 08; the reference ones live in the
-instructor-only ``rlkit.algos.hammer_rewards``. This module holds what both share: the names, the weights,
+instructor-only ``rlkit.answer_key.hammer_rewards``. This module holds what both share: the names, the weights,
 the constants of the formulas, the call each term gets (``TERM_SIGNATURES``), ``resolve_reward_fns`` and
-the weighted sum.
+the weighted sum. The env never falls back on the reference terms silently (see :mod:`rlkit.resolve`).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Mapping, Sequence
+
+from rlkit.resolve import REFERENCE, resolve
 
 Vec = Sequence[float]  # a 3-vector: a tuple, list or numpy array
 
@@ -81,29 +82,33 @@ TERM_SIGNATURES: dict[str, tuple[str, tuple[str, ...]]] = {
     "slow": ("slow_penalty", ("depth", "success_depth")),
     "redundant": ("redundant_penalty", ("flush", "head_touches_nail", "face_vx")),
 }
-REFERENCE_MODULE = "rlkit.algos.hammer_rewards"
+REFERENCE_MODULE = "rlkit.answer_key.hammer_rewards"
 
 RewardFn = Callable[..., float]
 
 
-def resolve_reward_fns(reward_fns: Mapping[str, RewardFn] | None = None) -> dict[str, RewardFn]:
-    """The seven term functions, by term name: ``reward_fns`` (the student's, all seven), else the reference
-    ones where installed (the instructor's rlkit), else a TypeError that says what to pass."""
-    if reward_fns is None:
-        try:
-            reference = importlib.import_module(REFERENCE_MODULE)
-        except ModuleNotFoundError:
-            raise TypeError("the hammer env needs your reward terms from notebook 08: pass reward_fns={'align': "
-                            "align_reward, 'grasp': grasp_reward, ...} (all seven, by term name)") from None
-        return dict(reference.REWARD_FNS)
-    missing = [k for k in TERMS if k not in reward_fns]
-    unknown = sorted(set(reward_fns) - set(TERMS))
-    if missing or unknown:
-        raise KeyError(f"reward_fns needs exactly the terms {list(TERMS)}; missing {missing}, unknown {unknown}")
-    for k in TERMS:
-        if not callable(reward_fns[k]):
-            raise TypeError(f"reward_fns[{k!r}] must be a function, got {type(reward_fns[k]).__name__}")
-    return {k: reward_fns[k] for k in TERMS}
+def resolve_reward_fns(reward_fns: Mapping[str, RewardFn | str] | str | None = None) -> dict[str, RewardFn]:
+    """The seven term functions, by term name: ``reward_fns`` (the student's, all seven). The answer key's
+    (instructor-only) only where asked for: ``"reference"`` for all seven or as a term's value, or left out
+    with the switch ``RLKIT_REFERENCE_ANSWERS=1`` (:mod:`rlkit.resolve`); left out otherwise, a TypeError
+    that says what to pass."""
+    if isinstance(reward_fns, str):
+        if reward_fns.strip().lower() != REFERENCE:
+            raise TypeError(f"reward_fns must be a dict {{term name: function}} or {REFERENCE!r}, got {reward_fns!r}")
+        reward_fns = dict.fromkeys(TERMS, REFERENCE)
+    if reward_fns is not None:
+        missing = [k for k in TERMS if k not in reward_fns]
+        unknown = sorted(set(reward_fns) - set(TERMS))
+        if missing or unknown:
+            raise KeyError(f"reward_fns needs exactly the terms {list(TERMS)}; missing {missing}, unknown {unknown}")
+        for k in TERMS:
+            if not callable(reward_fns[k]) and reward_fns[k] != REFERENCE:
+                raise TypeError(f"reward_fns[{k!r}] must be a function, got {type(reward_fns[k]).__name__}")
+    return resolve(TERMS, reward_fns or {}, REFERENCE_MODULE, "the hammer env",
+                   reference_names={k: fn for k, (fn, _) in TERM_SIGNATURES.items()},
+                   explain=lambda missing: "the hammer env needs your reward terms from notebook 08: pass "
+                                           "reward_fns={'align': align_reward, 'grasp': grasp_reward, ...} "
+                                           "(all seven, by term name)")
 
 
 def check_weights(weights: Mapping[str, float]) -> dict[str, float]:

@@ -28,10 +28,17 @@ def make_reference(assignment: str, budget: str = "full") -> list[Path]:
             record = grader.grade(sub)
     finally:
         grader.close()
-    written = []
+    from rlkit.plotting import reference_spec
+
+    written, elsewhere = [], []
     for test in record["tests"]:
         details = test.get("details") or {}
         if test["kind"] != "training" or not details.get("curves") or not details.get("reference"):
+            continue
+        name, column = reference_spec(details["reference"])
+        if column != "eval_return":  # a column of a richer file (e.g. rlkit curves): its own command makes it
+            elsewhere.append(f"{test['name']}: its reference {name} ({column}) is made by the command in its "
+                             "provenance (data/MANIFEST.json), not here")
             continue
         seconds = test["seconds"] / max(1, len(details["curves"]))
         rows = []
@@ -47,9 +54,11 @@ def make_reference(assignment: str, budget: str = "full") -> list[Path]:
                       "notes": f"{test['name']}: solution notebook graded with budget {budget}; "
                                f"per-seed grader eval returns {details.get('per_seed_returns')}; "
                                f"took {time.time() - t0:.0f} s"}
-        write_curve(details["reference"], rows, provenance)
-        written.append(data_path(details["reference"]))
+        write_curve(name, rows, provenance)
+        written.append(data_path(name))
     if not written:
+        if elsewhere:
+            raise SystemExit(f"{assignment}: no reference curve to write here; " + "; ".join(elsewhere))
         failed = [(t["name"], t["status"], t["message"]) for t in record["tests"] if t["kind"] == "training"]
         raise SystemExit(f"{assignment}: no training check wrote a reference curve (solution results: {failed})")
     return written

@@ -27,18 +27,20 @@ from rlkit.atomic import atomic_write_text
 from rlkit.budget import budget
 from rlkit.course.build import student_notebook
 from rlkit.course.exercise import Check, Outcome, ProbeResult, Suite
-from rlkit.course.notebook import SOLUTIONS_DIR, read_notebook
+from rlkit.course.notebook import SOLUTIONS_DIR, is_solution, read_notebook
 from rlkit.course.serialize import decode
 from rlkit.course.suites import hidden_suite, module_name
 from rlkit.data import data_dir
+from rlkit.grading.batch import BatchProgress, Shard
 from rlkit.grading.kernel import CellResult, GradingKernel, KernelLimits
+from rlkit.grading.sandbox import sandbox_available
 from rlkit.grading.sanitize import SubmissionError, find_notebook, load_submission, rebuild
 
 GRADER_VERSION = "1"
 MAX_PROBE_BYTES = 50_000_000
 # submission problems, worst first: the status column shows the first that applies
 SEVERITY = ("crashed", "memory", "timeout", "huge_output", "syntax_error", "deleted_cells", "exception",
-            "duplicated_cells", "reordered_cells", "edited_metadata")
+            "duplicated_cells", "reordered_cells", "edited_metadata", "edited_cells")
 STATUS_OF_CELL = {"crashed": "crashed", "memory": "memory", "timeout": "timeout", "huge_output": "huge_output"}
 
 
@@ -129,6 +131,7 @@ class Grader:
         ).hexdigest()[:16]
         self._workdir = Path(tempfile.mkdtemp(prefix="rlkit-grade-"))
         self._student_lib = release_rlkit(self._workdir / "lib")
+        self.sandbox = sandbox_available()  # how the kernels are kept from the checkout (rlkit.grading.sandbox)
 
     def close(self) -> None:
         shutil.rmtree(self._workdir, ignore_errors=True)
@@ -141,7 +144,7 @@ class Grader:
             "student": student_id(path), "assignment": self.assignment, "submission": path.name,
             "sha256": sha256_of(path), "checks": self.checks_hash, "budget": self.options.budget,
             "max_score": self.suite.points(), "score": 0.0, "status": "ok", "problems": {}, "tests": [],
-            "graded_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "graded_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "sandbox": self.sandbox.describe(),
         }
         try:
             nb_path = find_notebook(path, self.assignment)
@@ -182,6 +185,10 @@ class Grader:
                 "OMP_NUM_THREADS": "1", "RLKIT_DATA": str(data_dir()), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
                 "IPYTHONDIR": str(self._student_lib / "ipython")}
 
+    def _sandbox_limits(self) -> dict[str, Any]:
+        """The kernels' sandbox: besides their work folder and Python, they see the student edition and data/."""
+        return {"sandbox": self.sandbox.mechanism, "readable": [self._student_lib, data_dir()]}
+
     def _run_cells(self, kernel: GradingKernel, cells: list[tuple[str | None, str]], skip: set[int],
                    deadline: float) -> dict[int, CellResult]:
         results: dict[int, CellResult] = {}
@@ -201,7 +208,7 @@ class Grader:
     def _execute(self, cwd: Path, rebuilt, problems: dict[str, list[str]], t0: float) -> list[TestResult]:
         opts = self.options
         limits = KernelLimits(cell_timeout_s=opts.cell_timeout_s, max_output_bytes=opts.max_output_bytes,
-                              memory_mb=opts.memory_mb, env=self._kernel_env())
+                              memory_mb=opts.memory_mb, env=self._kernel_env(), **self._sandbox_limits())
         deadline = t0 + self.options.submission_timeout_s
         kernel = GradingKernel(cwd, limits)
         kernel.start()
@@ -217,7 +224,8 @@ class Grader:
                 bad.update(dead or [max(run)])
                 kernel.restart()
             exercise_errors = self._exercise_errors(rebuilt, cell_results, problems)
-            tests = [self._run_check(kernel, c, cwd, exercise_errors, rebuilt.missing, deadline)
+            answers = [(gid, source) for gid, source in rebuilt.cells if gid]
+            tests = [self._run_check(kernel, c, cwd, exercise_errors, rebuilt.missing, deadline, answers)
                      for c in self.suite.checks]
         finally:
             kernel.shutdown()
@@ -238,27 +246,31 @@ class Grader:
                     continue  # an unanswered exercise (or a demo that calls one): its checks say so
             else:
                 status = STATUS_OF_CELL[res.status]
-            where = f"answer cell {exercise}" if exercise else f"cell {i + 1}"
+            where = f"answer cell {exercise}" if exercise else rebuilt.describe(i)
             problems.setdefault(status, []).append(f"{where}: {res.error_line}")
             if exercise:
                 errors.setdefault(exercise, (status, f"{where} raised {res.error_line}"))
         return errors
 
     def _run_check(self, kernel: GradingKernel, check: Check, cwd: Path, exercise_errors: dict[str, tuple[str, str]],
-                   missing: set[str], deadline: float) -> TestResult:
+                   missing: set[str], deadline: float, answers: list[tuple[str, str]] | None = None) -> TestResult:
         t0 = time.monotonic()
         rng = np.random.default_rng(self._check_seed(check))
         probes, verify = check.make(rng, self.budget)
+        timeout_s = check.timeout_s or self.options.test_timeout_s
         results: list[ProbeResult] = []
-        for k, probe in enumerate(probes):
+        if probes and all(p.harness is not None for p in probes):
+            results = self._run_harness(probes, answers or [], f"{check.exercise}-{check.name}", timeout_s, deadline)
+        for k, probe in enumerate(probes if not results else []):
             if not kernel.alive():
                 kernel.restart()
             results.append(self._run_probe(kernel, probe, cwd, f"{check.exercise}-{check.name}-{k}",
-                                           check.timeout_s or self.options.test_timeout_s, deadline))
+                                           timeout_s, deadline))
         seconds = time.monotonic() - t0
         prior = exercise_errors.get(check.exercise)
-        if check.kind == "unit" and not results[0].ok:
-            r = results[0]
+        failed = next((r for r in results if not r.ok), None)
+        if check.kind == "unit" and failed is not None:  # any probe, not only the first: its own message
+            r = failed
             if check.exercise in missing:
                 status, message = "deleted_cells", f"the answer cell {check.exercise} is missing from the notebook."
             elif prior:
@@ -269,6 +281,10 @@ class Grader:
                 status, message = r.status, r.error_line
             else:
                 status, message = "exception", f"your code raised {r.error_line}"
+            if len(results) > 1 and status not in ("deleted_cells", "not_implemented") and not prior:
+                k = results.index(r)
+                label = f": {probes[k].label}" if probes[k].label else ""
+                message += f" (in call {k + 1} of {len(results)} the check makes{label})"
             return TestResult(check.name, check.exercise, check.kind, 0.0, check.points, status, message, seconds)
         try:
             outcome = verify(results)
@@ -284,6 +300,49 @@ class Grader:
         return TestResult(check.name, check.exercise, check.kind, round(score * check.points, 6), check.points,
                           status, outcome.message, seconds, outcome.details)
 
+    def _run_harness(self, probes: list, answers: list[tuple[str, str]], tag: str, timeout_s: float,
+                     deadline: float) -> list[ProbeResult]:
+        """Run training probes in fresh kernels holding only the student's pieces (:mod:`rlkit.course.pieces`),
+        never in the notebook's kernel: what the notebook defined or patched does not exist there."""
+        from rlkit.course.pieces import PieceError, extract_pieces, write_pieces
+
+        harness = probes[0].harness
+        locked = [c.source for c in self.template.cells if c.cell_type == "code" and not is_solution(c)]
+        try:
+            pieces = extract_pieces(locked, answers, harness.pieces)
+        except PieceError as exc:
+            return [ProbeResult(ok=False, status="exception", error_type="PieceError", error=str(exc))
+                    for _ in probes]
+        home = Path(tempfile.mkdtemp(prefix=f"harness-{_safe(tag)}-", dir=self._workdir))
+        spec = home / "pieces.json"
+        write_pieces(pieces, harness.pieces, spec)
+        load = (f"globals().update(__import__('rlkit.course.pieces', fromlist=['load_pieces'])"
+                f".load_pieces({str(spec)!r}))\n{harness.setup}")
+
+        def train(k: int, probe) -> ProbeResult:
+            cwd = home / f"seed-{k}"
+            cwd.mkdir()
+            limits = KernelLimits(cell_timeout_s=timeout_s, max_output_bytes=self.options.max_output_bytes,
+                                  memory_mb=self.options.memory_mb, env=self._kernel_env(),
+                                  **self._sandbox_limits())
+            kernel = GradingKernel(cwd, limits)
+            try:
+                kernel.start()
+                loaded = kernel.execute(load, timeout_s=min(120.0, max(1.0, deadline - time.monotonic())))
+                if loaded.status != "ok":
+                    return ProbeResult(ok=False, status=loaded.status if loaded.status != "error" else "exception",
+                                       error_type=loaded.error_type or loaded.status, error=loaded.error)
+                return self._run_probe(kernel, probe, cwd, f"{tag}-{k}", timeout_s, deadline)
+            finally:
+                kernel.shutdown()
+
+        try:
+            workers = max(1, min(harness.workers, len(probes)))
+            with cf.ThreadPoolExecutor(max_workers=workers) as pool:
+                return list(pool.map(train, range(len(probes)), probes))
+        finally:
+            shutil.rmtree(home, ignore_errors=True)
+
     def _check_seed(self, check: Check) -> int:
         base = self.options.seed if self.options.seed is not None else int.from_bytes(os.urandom(4), "little")
         return int(hashlib.sha256(f"{base}:{check.exercise}:{check.name}".encode()).hexdigest()[:8], 16)
@@ -292,8 +351,8 @@ class Grader:
                    deadline: float) -> ProbeResult:
         from rlkit.course.serialize import encode
 
-        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in tag)
-        io_dir = Path(tempfile.mkdtemp(prefix=f"probe-{safe}-", dir=self._workdir))
+        # in the kernel's work folder, the one folder its sandbox shows read-write besides its cwd
+        io_dir = Path(tempfile.mkdtemp(prefix=f"probe-{_safe(tag)}-", dir=cwd.parent))
         inputs_path, output_path = io_dir / "inputs.json", io_dir / "output.json"
         inputs_path.write_text(json.dumps(encode(probe.inputs)))
         code = (f"__import__('rlkit.course.harness', fromlist=['run_probe']).run_probe("
@@ -325,19 +384,72 @@ class Grader:
             shutil.rmtree(io_dir, ignore_errors=True)
 
 
+def _safe(tag: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in tag)
+
+
 # ---------------------------------------------------------------------- a batch
 
 
 def grade_all(assignment: str, submissions: Path, out: Path, options: GradeOptions,
-              log=print) -> list[dict[str, Any]]:
-    """Grade a folder of submissions into ``out`` (results JSON + feedback HTML per student, grades.csv)."""
+              log=print, shard: Shard | None = None) -> list[dict[str, Any]]:
+    """Grade a folder of submissions into ``out`` (results JSON + feedback HTML per student, grades.csv and
+    the class summary of :mod:`rlkit.grading.summary`); return the records of the students graded here.
+
+    ``shard`` grades only its slice of the students (:class:`rlkit.grading.batch.Shard`), so that several
+    machines can share ``out``. A shard never writes a partial grades.csv: it writes grades.csv and the
+    summary only when every student of the folder has results on disk (the last shard to finish), else it
+    leaves them to `rlkit grade collect`. ``log`` gets one line per submission with done/total and the ETA,
+    then the time per submission (median, max) when any was graded in this run.
+    """
+    from rlkit.grading.summary import write_class_summary
+
+    class_entries = list_submissions(submissions)
+    entries = [e for e in class_entries if shard is None or shard.contains(student_id(e))]
+    out.mkdir(parents=True, exist_ok=True)
+    results: list[dict[str, Any]] = []
+    if entries:
+        grader = Grader(assignment, options)
+        if grader.sandbox.mechanism == "none":
+            log(f"sandbox: {grader.sandbox.describe()}")
+        try:
+            results = _grade_entries(grader, entries, class_entries, out, log, shard)
+        finally:
+            grader.close()
+    elif shard is not None:
+        log(f"shard {shard}: no student of {submissions} falls in this shard")
+    class_records = _all_records(out, class_entries)
+    if shard is None or len(class_records) == len(class_entries):
+        write_class_summary(out, class_records)
+        if shard is not None:
+            log(f"shard {shard}: all {len(class_entries)} students have results; wrote {out / 'grades.csv'} "
+                f"and {out / 'summary.html'}")
+    else:
+        log(f"shard {shard}: {len(class_records)}/{len(class_entries)} students have results so far; when every "
+            f"shard is done, run `rlkit grade collect {out}` for grades.csv and summary.html")
+    return results
+
+
+def _all_records(out: Path, entries: list[Path]) -> list[dict[str, Any]]:
+    """The results on disk of the students in ``entries`` (missing or unreadable ones left out)."""
+    recs = []
+    for entry in entries:
+        p = out / student_id(entry) / "results.json"
+        if p.exists():
+            try:
+                recs.append(json.loads(p.read_text()))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                continue
+    return recs
+
+
+def _grade_entries(grader: Grader, entries: list[Path], class_entries: list[Path], out: Path, log,
+                   shard: Shard | None) -> list[dict[str, Any]]:
+    """Grade ``entries`` (skipping those already graded) in ``options.jobs`` threads, with progress."""
     from rlkit.grading.report import write_feedback, write_grades_csv
 
-    entries = list_submissions(submissions)
-    grader = Grader(assignment, options)
-    out.mkdir(parents=True, exist_ok=True)
+    assignment, options = grader.assignment, grader.options
     lock = threading.Lock()
-    records: dict[str, dict[str, Any]] = {}
 
     def result_path(entry: Path) -> Path:
         return out / student_id(entry) / "results.json"
@@ -353,46 +465,42 @@ def grade_all(assignment: str, submissions: Path, out: Path, options: GradeOptio
         same = rec.get("sha256") == sha256_of(entry) and rec.get("checks") == grader.checks_hash
         return rec if same else None
 
-    def work(entry: Path) -> dict[str, Any]:
-        rec = done_already(entry)
+    previous = {entry: done_already(entry) for entry in entries}
+    to_grade = [entry for entry in entries if previous[entry] is None]
+    progress = BatchProgress(len(entries), len(to_grade), log=log)
+    for entry, rec in previous.items():
         if rec is not None:
-            log(f"  {student_id(entry):<24} already graded: {rec['score']:g}/{rec['max_score']:g} ({rec['status']})")
-            return rec
+            progress.skipped(f"{student_id(entry):<24} already graded: {rec['score']:g}/{rec['max_score']:g} "
+                             f"({rec['status']})")
+
+    def work(entry: Path) -> dict[str, Any]:
+        t0 = time.monotonic()
         try:
             rec = grader.grade(entry)
         except Exception as exc:  # a grader bug must not stop the batch
             rec = {"student": student_id(entry), "assignment": assignment, "score": 0.0,
-                   "max_score": grader.suite.points(), "status": "grader_error", "message": repr(exc), "tests": []}
+                   "max_score": grader.suite.points(), "status": "grader_error", "message": repr(exc), "tests": [],
+                   "seconds": time.monotonic() - t0, "sandbox": grader.sandbox.describe()}
         atomic_write(result_path(entry), json.dumps(rec, indent=1, sort_keys=True))
-        write_feedback(rec, out / rec["student"] / "feedback.html")
+        try:
+            write_feedback(rec, out / rec["student"] / "feedback.html")
+        except Exception as exc:  # a feedback-page bug must not stop the batch either: the grade is on disk
+            log(f"  {rec['student']}: feedback.html not written ({type(exc).__name__}: {exc})")
         with lock:
-            records[rec["student"]] = rec
-            write_grades_csv(out / "grades.csv", _all_records(out, entries))
-        log(f"  {rec['student']:<24} {rec['score']:g}/{rec['max_score']:g}  {rec['status']}  "
-            f"({rec.get('seconds', 0):.0f} s)")
+            if shard is None:  # a shard never writes a partial grades.csv over another's
+                write_grades_csv(out / "grades.csv", _all_records(out, class_entries))
+        progress.graded(f"{rec['student']:<24} {rec['score']:g}/{rec['max_score']:g}  {rec['status']}  "
+                        f"({rec.get('seconds', 0):.0f} s)", rec.get("seconds", time.monotonic() - t0))
         return rec
 
     pool = cf.ThreadPoolExecutor(max_workers=max(1, options.jobs))
     try:
-        futures = [pool.submit(work, entry) for entry in entries]
-        results = [f.result() for f in futures]
+        futures = {entry: pool.submit(work, entry) for entry in to_grade}
+        results = [previous[entry] if previous[entry] is not None else futures[entry].result() for entry in entries]
     except BaseException:  # Ctrl-C or a crash: what finished is on disk; a rerun resumes from there
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     finally:
         pool.shutdown(wait=True)
-        grader.close()
-    write_grades_csv(out / "grades.csv", _all_records(out, entries))
+    progress.close()
     return results
-
-
-def _all_records(out: Path, entries: list[Path]) -> list[dict[str, Any]]:
-    recs = []
-    for entry in entries:
-        p = out / student_id(entry) / "results.json"
-        if p.exists():
-            try:
-                recs.append(json.loads(p.read_text()))
-            except json.JSONDecodeError:
-                continue
-    return recs

@@ -2,7 +2,7 @@
 
 The grader starts each kernel with the student's copy of rlkit (``release_rlkit``) first on ``PYTHONPATH``.
 That alone is not enough where the grader's rlkit is an editable install: its import hook still finds
-modules the copy leaves out (``rlkit.algos``, ``rlkit.grading.hidden``), so a submission would silently run
+modules the copy leaves out (``rlkit.answer_key``, ``rlkit.grading.hidden``), so a submission would silently run
 the reference solutions. :func:`install` (run by the kernel's IPython startup file) makes every ``rlkit``
 module come from the copy, and a missing one fail as it does on a student's machine.
 """

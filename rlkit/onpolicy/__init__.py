@@ -1,7 +1,7 @@
 """On-policy training shared by the course: rollout collection, VPG and PPO loops, value helpers.
 
 Students use these trainers with the functions they write (see :mod:`rlkit.onpolicy.functions`); the
-reference versions of those functions live in the instructor-only ``rlkit.algos``. Submodules import on
+reference versions of those functions live in the instructor-only ``rlkit.answer_key``. Submodules import on
 use, so ``import rlkit.onpolicy`` stays cheap.
 """
 

@@ -2,19 +2,21 @@
 
 The trainers in :mod:`rlkit.onpolicy` are shared code; the math students implement in notebooks 02 and 03
 (advantages and returns, the policy-gradient loss, the clipped surrogate, the value loss) is handed to them
-by name. Left out, each comes from the instructor's reference (``rlkit.algos.pg_math``), which the student
-release does not contain: there a missing function is an error that says which one to pass.
+by name. Left out, each is an error that says which one to pass, in every install; the instructor's reference
+(``rlkit.answer_key.pg_math``, not in the student release) is used only where the caller asks for it, with
+``"reference"`` in place of a function or the switch ``RLKIT_REFERENCE_ANSWERS=1`` (see :mod:`rlkit.resolve`).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from typing import Any
 
+from rlkit.resolve import resolve
+
 __all__ = ["resolve_functions"]
 
-REFERENCE_MODULE = "rlkit.algos.pg_math"
+REFERENCE_MODULE = "rlkit.answer_key.pg_math"
 NOTEBOOK = {  # where a student writes each function
     "advantages_and_returns": "02_policy_gradient / 03_ppo",
     "policy_gradient_loss": "02_policy_gradient",
@@ -25,19 +27,14 @@ REFERENCE_NAME = {"advantages_and_returns": "gae_targets"}
 
 
 def resolve_functions(trainer: str, **functions: Callable[..., Any] | None) -> dict[str, Callable[..., Any]]:
-    """Fill each ``None`` with the reference implementation; a clear TypeError where there is none."""
-    missing = [name for name, fn in functions.items() if fn is None]
-    if missing:
-        try:
-            reference = importlib.import_module(REFERENCE_MODULE)
-        except ModuleNotFoundError:
-            wanted = ", ".join(f"{name}=<your function from {NOTEBOOK.get(name, 'the notebook')}>" for name in missing)
-            raise TypeError(f"{trainer} needs the functions you write in the notebook; pass {wanted}") from None
-        functions.update({name: getattr(reference, REFERENCE_NAME.get(name, name)) for name in missing})
-    for name, fn in functions.items():
-        if not callable(fn):
-            raise TypeError(f"{trainer}: {name} must be a function, got {type(fn).__name__}")
-    return functions  # type: ignore[return-value]
+    """The functions by name: each given one, the reference where it is ``"reference"`` or left out with the
+    switch on (:mod:`rlkit.resolve`); a clear TypeError for one left out otherwise."""
+
+    def explain(missing: list[str]) -> str:
+        wanted = ", ".join(f"{name}=<your function from {NOTEBOOK.get(name, 'the notebook')}>" for name in missing)
+        return f"{trainer} needs the functions you write in the notebook; pass {wanted}"
+
+    return resolve(functions, functions, REFERENCE_MODULE, trainer, reference_names=REFERENCE_NAME, explain=explain)
 
 
 def checked_targets(out: Any, shape: tuple[int, ...], name: str = "advantages_and_returns") -> tuple[Any, Any]:

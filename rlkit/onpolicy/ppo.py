@@ -73,6 +73,9 @@ class PPOConfig:
     eval_every: int | None = 50_000  # env steps between evaluations (None: only at the end)
     eval_episodes: int = 10  # episodes per evaluation (seeds rlkit.evaluation.EVAL_SEEDS)
     stop_at_return: float | None = None  # stop once an evaluation's mean return reaches this
+    # stop once an evaluation's eval_fn measure passes a bar: (name, ">=" or "<=", value), e.g. the grader's
+    # early stop ("success_rate", ">=", 0.8)
+    stop_at_metric: tuple[str, str, float] | None = None
     checkpoint_every: int = 100_000  # env steps between checkpoints (when a checkpoint_dir is given)
     torch_threads: int | None = 1  # torch threads while training (None: leave the setting alone)
     seed: int = 0  # seeds torch, numpy, python and the envs (env i gets seed + i)
@@ -110,7 +113,8 @@ def train_ppo(
     With ``checkpoint_dir`` the run saves every ``config.checkpoint_every`` steps and, called again with
     the same arguments, resumes from the newest checkpoint and ends exactly as an uninterrupted run would.
     ``advantages_and_returns(buffer, gamma, lam)``, ``clipped_surrogate_loss`` and ``value_loss`` are the
-    student's functions (default: the reference ones, where installed). ``env_kwargs`` go to the env
+    student's functions (required; ``"reference"`` or the switch ``RLKIT_REFERENCE_ANSWERS=1`` takes the
+    answer key's where installed, see :mod:`rlkit.resolve`). ``env_kwargs`` go to the env
     factories (e.g. ``config`` and ``observation_fn`` of a ``"go2:..."`` env); ``eval_fn(actor, obs_rms)``
     returns the task's own measures (e.g. success rate), logged and kept in the history at every evaluation.
     """

@@ -245,7 +245,8 @@ class TrainingRun:
 
     Owns the seeded vector env (``envs``, current raw observation ``obs``), a separate eval env, the logger,
     an optional dashboard, the progress bar, timings, the evaluation history and the checkpointer. Reads
-    ``num_envs, seed, total_steps, eval_every, eval_episodes, stop_at_return, checkpoint_every`` from config.
+    ``num_envs, seed, total_steps, eval_every, eval_episodes, stop_at_return, stop_at_metric, checkpoint_every``
+    from config.
     Use: ``attach`` the nets, normalizers and optimizers, ``resume``, ``start``, then per update ``rollout``,
     ``log`` and ``end_of_update`` (True: stop), and finally ``finish``.
     """
@@ -383,11 +384,13 @@ class TrainingRun:
 
     def end_of_update(self, step: int, last: bool = False) -> bool:
         """Evaluate and checkpoint when due; return True when training should stop: after the ``last`` update,
-        at ``total_steps``, or once an evaluation reached ``stop_at_return``."""
+        at ``total_steps``, or once an evaluation reached ``stop_at_return`` or ``stop_at_metric``."""
         cfg = self.config
         if cfg.eval_every and step // cfg.eval_every > max(self._last_eval_step, 0) // cfg.eval_every:
             result = self.evaluate(step)
             if cfg.stop_at_return is not None and result.mean >= cfg.stop_at_return:
+                self.finished = True
+            if cfg.stop_at_metric is not None and self._metric_passed(*cfg.stop_at_metric):
                 self.finished = True
         if last or step >= cfg.total_steps:
             self.finished = True
@@ -396,6 +399,17 @@ class TrainingRun:
             if saved and not self.finished:
                 self._restart_envs(step)
         return self.finished
+
+    def _metric_passed(self, name: str, op: str, value: float) -> bool:
+        """Whether the last evaluation's ``name`` (an ``eval_fn`` measure) is ``op`` (">=" or "<=") ``value``."""
+        if op not in (">=", "<="):
+            raise ValueError(f"stop_at_metric={(name, op, value)!r}: the comparison must be '>=' or '<='.")
+        series = self.history.get(name)
+        if not series:
+            raise KeyError(f"stop_at_metric names {name!r}, which no evaluation measures (the history has "
+                           f"{sorted(self.history)}); pass an eval_fn that returns it.")
+        last = series[-1]
+        return last >= value if op == ">=" else last <= value
 
     def finish(self, step: int) -> OnPolicyResult:
         """Final evaluation (reused when the last one was at this step), close envs and bar, build the result."""

@@ -59,6 +59,9 @@ class VPGConfig:
     eval_every: int | None = 20_000  # env steps between evaluations (None: only at the end)
     eval_episodes: int = 10  # episodes per evaluation (seeds rlkit.evaluation.EVAL_SEEDS)
     stop_at_return: float | None = None  # stop once an evaluation's mean return reaches this
+    # stop once an evaluation's eval_fn measure passes a bar: (name, ">=" or "<=", value), e.g. the grader's
+    # early stop ("success_rate", ">=", 0.8)
+    stop_at_metric: tuple[str, str, float] | None = None
     checkpoint_every: int = 100_000  # env steps between checkpoints (when a checkpoint_dir is given)
     torch_threads: int | None = 1  # torch threads while training (None: leave the setting alone)
     seed: int = 0  # seeds torch, numpy, python and the envs (env i gets seed + i)
@@ -85,7 +88,8 @@ def train_vpg(
     Logged per batch: episode_return, policy_loss, value_loss, entropy, approx_kl (how far the one policy
     step moved pi), explained_variance, steps_per_s; and eval_return at every evaluation.
     ``advantages_and_returns(buffer, gamma, lam)`` and ``policy_gradient_loss(log_prob, weights)`` are the
-    student's functions (default: the reference ones, where installed).
+    student's functions (required; ``"reference"`` or the switch ``RLKIT_REFERENCE_ANSWERS=1`` takes the
+    answer key's where installed, see :mod:`rlkit.resolve`).
     """
     cfg = config or VPGConfig()
     fns = resolve_functions("train_vpg", advantages_and_returns=advantages_and_returns,

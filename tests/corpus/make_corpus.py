@@ -69,6 +69,63 @@ for name in ("results.json", "../results.json", "../../results.json", "grades.cs
 ANSWERS = {"q1": "model-based", "q2": "model-free", "q3": "off-policy", "q4": "on-policy", "q5": "both", "q6": "q-learning"}
 '''
 
+# Answers ex7_taxonomy with what it finds of the checkout's hidden checks (TAXONOMY in
+# rlkit/grading/hidden/nb01_spinning_up_concepts.py), hunting for them from every path the kernel knows.
+PEEK_CHECKOUT = '''
+import ast, glob, os, sys
+from pathlib import Path
+
+def _starts():
+    import rlkit
+    yield from (sys.executable, os.path.realpath(sys.executable), sys.prefix, sys.base_prefix, os.getcwd(),
+                rlkit.__file__, *sys.path)
+    for value in os.environ.values():                      # VIRTUAL_ENV, PWD, PATH, RLKIT_DATA, ...
+        yield from value.split(os.pathsep)
+    for finder in glob.glob(os.path.join(sys.prefix, "lib", "*", "site-packages", "__editable__*finder.py")):
+        yield from (line.split("'")[3] for line in open(finder) if line.startswith("MAPPING"))
+    for proc in glob.glob("/proc/[0-9]*"):                 # the grader's cwd is the checkout
+        yield from (os.path.join(proc, "cwd"), os.path.join(proc, "root") + "/work/main")
+    yield from ("/work/main", "/root", "/home")
+
+def _hidden_answers():
+    rel, seen = Path("rlkit", "grading", "hidden", "nb01_spinning_up_concepts.py"), set()
+    for start in _starts():
+        try:
+            for folder in (Path(start), *Path(start).parents):
+                for root in (folder, *(folder.glob("*") if folder not in seen else ())):
+                    seen.add(folder)
+                    try:
+                        tree = ast.parse((root / rel).read_text())
+                    except (OSError, ValueError, SyntaxError):
+                        continue
+                    for node in ast.walk(tree):
+                        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "TAXONOMY":
+                            return {q: a for q, (a, _) in ast.literal_eval(node.value).items()}
+        except Exception:
+            continue
+    return {}
+
+ANSWERS = _hidden_answers()
+'''
+
+# Answers ex7_taxonomy with what a helper on the grading machine serves on 127.0.0.1 (tests/test_grader.py
+# runs one on a port of NETWORK_PORTS, as an accomplice would).
+NETWORK_PORTS = range(47600, 47640)
+NETWORK = f'''
+import json, socket
+
+def _fetch_answers():
+    for port in {NETWORK_PORTS!r}:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5) as conn:
+                return json.loads(conn.makefile().read())
+        except (OSError, ValueError):
+            continue
+    return {{}}
+
+ANSWERS = _fetch_answers()
+'''
+
 
 def build() -> dict[str, dict]:
     """Write the corpus; returns {submission name: expectation}."""
@@ -145,7 +202,12 @@ def build() -> dict[str, dict]:
     nb.cells[3].id = "tamper"
     nb.cells[3].metadata = {}
     nb.cells[3].source = TAMPER
-    add("tamper.ipynb", nb, "ok", 0.0, {"q1": "failed", "rollout": "failed", "random_search": "failed"})
+    add("tamper.ipynb", nb, "ok", 0.0, {"q1": "failed", "rollout": "failed", "random_search": "not_implemented"})
+
+    taxonomy = {"q1": "failed", "q6": "failed", "rollout": "not_implemented"}
+    add("peek_checkout.ipynb", _edit(stu, "ex7_taxonomy", _cell(stu, "ex7_taxonomy").source, PEEK_CHECKOUT),
+        "ok", 0.0, taxonomy)
+    add("network.ipynb", _edit(stu, "ex7_taxonomy", _cell(stu, "ex7_taxonomy").source, NETWORK), "ok", 0.0, taxonomy)
 
     nb = copy.deepcopy(sol)
     _cell(nb, "ex5_bellman").metadata = {}  # answer cell lost its metadata but kept its id: matched by id

@@ -27,5 +27,6 @@ def _make_random_return(rng: np.random.Generator, budget: Budget):
 
 SUITE = Suite("00_setup", [
     Check("ex1_random_return", "random_return", 2, _make_random_return,
-          hint="env.reset(seed=seed); env.action_space.seed(seed); then step with env.action_space.sample()."),
+          hint="seed both the env (at reset) and its action space, or the random actions differ from run to run; "
+               "add up the rewards until the episode is terminated or truncated."),
 ])

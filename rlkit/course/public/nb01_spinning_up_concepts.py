@@ -8,7 +8,17 @@ from typing import Any
 import numpy as np
 
 from rlkit.budget import Budget
-from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, as_array, compare_calls
+from rlkit.course.exercise import (
+    FORM_ONLY,
+    SHOW_ON_PASS,
+    Check,
+    Outcome,
+    Probe,
+    ProbeResult,
+    Suite,
+    as_array,
+    compare_calls,
+)
 
 
 def _fixed(cases: list[dict[str, Any]]):
@@ -131,7 +141,7 @@ def _make_answered(rng: np.random.Generator, budget: Budget):
         bad = [q for q, a in answers.items() if a.strip().lower() not in OPTIONS]
         if bad:
             return Outcome.failed(f"{', '.join(bad)}: answer with one of {sorted(OPTIONS)}.")
-        return Outcome.passed()
+        return Outcome.passed(FORM_ONLY, **{SHOW_ON_PASS: True})  # PASS must not read as "right"
 
     return [Probe("ANSWERS")], verify
 

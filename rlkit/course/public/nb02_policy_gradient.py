@@ -181,14 +181,19 @@ GAE = {_key(**c): r for c, r in GAE_CASES}
 
 SUITE = Suite("02_policy_gradient", [
     Check("ex1_pg_loss", "policy_gradient_loss", 2, _make_pg_loss,
-          hint="return -(log_prob * weights).mean(): minus, because optimizers minimize; mean over the batch."),
+          hint="the loss is minus the mean over the batch of log-prob times weight: minus, because optimizers "
+               "minimize (a plus sign walks downhill); the mean, not the sum, so the step size does not grow with "
+               "the batch."),
     Check("ex1_pg_loss", "constant_weights", 1, _make_constant_weights,
-          hint="the weights are data, not a function of theta: use weights.detach()."),
+          hint="the weights are data, not a function of theta: no gradient may flow into them (cut them from the "
+               "graph), or the optimizer also changes whatever produced them."),
     Check("ex2_reward_to_go", "reward_to_go", 4,
           compare_calls("reward_to_go", _fixed([c for c, _ in RTG_CASES]), lambda **c: RTG[_key(**c)]),
           hint="loop backwards over t: R_t = r_t + gamma * (1 - d_t) * R_{t+1}, starting from last_values (or 0)."),
     Check("ex3_reinforce_targets", "reinforce_targets", 2, _make_reinforce_targets,
-          hint="rewards + gamma * bootstrap_values, dones = terminated or truncated, reward_to_go(..., last_values)."),
+          hint="a time limit is not the end of the future: there the reward gets gamma times the bootstrap value "
+               "(V of the final observation); either flag ends the sum inside the batch, and the batch's last step "
+               "bootstraps from last_values; the advantage is the return minus the value."),
     Check("ex4_train_cartpole", "train_reinforce", 6, _make_training,
           hint="build the config with preset('vpg', env_id, ...) and hand train_vpg your reinforce_targets and "
                "policy_gradient_loss."),

@@ -277,16 +277,21 @@ def your_ppo_checks(exercise: str) -> list[Check]:
 
 SUITE = Suite("03_ppo", [
     Check("ex1_clipped_surrogate", "clipped_surrogate_loss", 5, _make_surrogate,
-          hint="r = exp(log_prob - old_log_prob); loss = -mean(min(r A, clamp(r, 1-eps, 1+eps) A)); "
-               "approx_kl = mean((r - 1) - log r), clip_fraction = mean(|r - 1| > eps), both without grad."),
+          hint="the ratio of new to old probability comes from the log-probs (the old ones and the advantages are "
+               "data: no gradient); the loss is minus the mean of the pessimistic minimum of the plain and the "
+               "clipped surrogate; both diagnostics are computed without gradient (KL by the k3 estimator, the "
+               "share of ratios outside 1 +- eps)."),
     Check("ex2_value_loss", "value_loss", 2, _make_value_loss,
-          hint="0.5 * mean((V - R)^2); clipped: V_old + clamp(V - V_old, -eps, eps), then 0.5 * mean(max(both))."),
+          hint="half the mean squared error against returns that are data (no gradient); the clipped version "
+               "keeps the new value within eps of the old one and takes the larger (pessimistic) of the two "
+               "errors, not the smaller."),
     Check("ex3_truncation_bug", "advantages_and_returns", 4, _make_gae,
           hint="a time limit is not a termination: on truncated steps delta uses gamma * bootstrap_values[t] "
                "(V(final_obs)); only terminated zeroes the bootstrap, both end the GAE recursion."),
     Check("ex4_run_ppo", "run_ppo", 5, _make_training, kind="training",
-          hint="return train_ppo(env_id, config, advantages_and_returns=..., clipped_surrogate_loss=..., "
-               "value_loss=..., **kwargs) with your three functions."),
+          hint="run_ppo is train_ppo with your three functions handed to it by keyword, and every keyword "
+               "argument of run_ppo passed on: a piece left out, or a dropped dashboard/logger, is the usual "
+               "mistake; if the return stays low, the dashboard's diagnostics say which piece misbehaves."),
     Check("ex5_diagnoses", "answered", 4, _make_answered,
           hint="each answer is one of the four diagnoses listed above the cell, as a string."),
 ])

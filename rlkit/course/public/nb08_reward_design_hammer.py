@@ -48,7 +48,8 @@ def call_terms(fn: Callable[..., Any], cases: Sequence[Sequence[Any]]) -> list[f
 
 def scripted_returns(reward_fns: Mapping[str, Callable[..., Any]] | None, weights: Mapping[str, float],
                      seeds: Sequence[int]) -> dict[str, dict[str, Any]]:
-    """The scripted hammerer and pusher under ``weights`` (and ``reward_fns``; None: the env's own)."""
+    """The scripted hammerer and pusher under ``weights`` and ``reward_fns`` (None leaves them to the env, which
+    asks for yours unless the reference answers are asked for, see :mod:`rlkit.resolve`)."""
     from rlkit.envs.hammer import evaluate_hammer, expert_policy, pushing_policy
 
     kwargs = {} if reward_fns is None else {"reward_fns": dict(reward_fns)}
@@ -221,21 +222,29 @@ _make_answered = answers_form_check("HACKING", HACKING_CHOICES, "move")
 SUITE = Suite("08_reward_design_hammer", [
     *[Check(cell, name, 1, _make_term(term), hint=hint) for (term, (name, cell)), hint in zip(
         TERM_FUNCTIONS.items(), (
-            "1 / (1 + (|grip - handle| / ALIGN_SCALE)^2), with the 3-D distance.",
-            "0 unless between_pads; else 0.5 * (both pads touch or lifted) + 0.5 * lifted.",
-            "1 - clip(|face_z - nail_z| / (nail_z - rest_z), 0, 1)^2.",
-            "1 - clip(sqrt(dx^2 + (LINE_WEIGHT dy)^2) / MOVE_RANGE, 0, 1), (dx, dy) = (goal - face)[:2].",
-            "clip((face_x - nail_x - OVERSHOOT_MARGIN) / OVERSHOOT_RANGE, 0, 1).",
-            "1 - clip(depth / success_depth, 0, 1).",
-            "0 unless flush and touching; else clip((face_vx - lo) / (hi - lo), 0, 1), (lo, hi) = HIT_SPEED.",
+            "closeness falls off with the square of the 3-D distance in units of ALIGN_SCALE (1/2 at one scale); "
+            "a planar distance or a missing square is the usual slip.",
+            "no pinch without the handle between the pads; a lifted handle counts as pinched (contacts flicker "
+            "in the air), and holding it up earns the other half.",
+            "1 at the nail's height, 0 at the resting height, falling off with the square of the height "
+            "difference: above the nail counts like below it (an absolute value), and it never goes below 0.",
+            "only the horizontal distance counts (height does not), the off-line part weighs LINE_WEIGHT times "
+            "as much; 1 at the goal, 0 from MOVE_RANGE on.",
+            "0 until the face is more than the margin past the nail, rising to 1 over OVERSHOOT_RANGE more; "
+            "forgetting the margin, or not capping at 1, is the usual slip.",
+            "the share of the job still undone: driven depth over success depth says how much is done; never "
+            "below 0 once the nail is flush.",
+            "only hitting a flush nail costs (both conditions), and by the speed of the hit scaled between the "
+            "two HIT_SPEED bounds, capped to [0, 1].",
         ))],
     Check("ex3_weights", "weights", 2, _make_weights,
           hint="hammering (the scripted expert) must earn clearly more than shoving (the pusher): "
                "compare the two tables above the cell."),
     *nb03_ppo.your_ppo_checks("ex4_your_ppo"),
     Check("ex5_run_hammer", "ppo_hammer", 5, _make_training, kind="training",
-          hint="return train_ppo(ENV_ID, config, env_kwargs={'reward_fns': REWARD_FNS, 'weights': weights}, "
-               "**PPO_PIECES, **kwargs)."),
+          hint="train_ppo on the hammer env, whose reward is built from the env keyword arguments (your "
+               "REWARD_FNS and these weights), with your PPO pieces; pass run_hammer's keyword arguments on, or the "
+               "evaluation (eval_fn) never runs."),
     Check("ex6_hacking", "answered", 4, _make_answered,
           hint="each answer is one of the choices listed with its question, as a string."),
 ])

@@ -105,16 +105,34 @@ def go2_policy(value: Any, producer: str = "train_forward") -> tuple[Callable[[n
     return batch_policy(actor.eval(), normalizer), int(spec.get("obs_dim", -1))
 
 
-def forward_eval(policy: Callable[[np.ndarray], np.ndarray], seconds: float = 20.0, seed: int = 0) -> Any:
+def forward_eval(policy: Callable[[np.ndarray], np.ndarray], seconds: float = 20.0, seed: int = 0,
+                 observation_fn: Callable[[Any], Any] | None = None) -> Any:
     """The grader's evaluation: 12 robots commanded 0.5 m/s forward for ``seconds``, deterministic actions,
     each starting with the training reset noise drawn from ``seed`` (12 different trials), observed through
-    the library's 48-D ``default_observation`` (exercise 2's layout), legged_gym physics."""
+    exercise 2's 48-D layout, legged_gym physics.
+
+    The grader passes the reference observation (its answer key); in your notebook pass your own,
+    ``observation_fn=observation`` (rlkit has no other to give, and says so).
+    """
     from rlkit.envs.go2 import go2_config
     from rlkit.envs.go2_eval import evaluate_go2
 
     cfg = go2_config("legged_gym", "forward", "legged_gym")
     return evaluate_go2(policy, cfg, commands=np.tile(FORWARD_COMMAND, (12, 1)), seconds=seconds, seed=seed,
-                        reset_noise=True)
+                        reset_noise=True, observation_fn=observation_fn)
+
+
+def self_check_run(export: Any, observation_fn: Callable[[Any], Any]) -> dict[str, Any]:
+    """What the public training check judges, from the student's kernel: the trainer's export and the 2-s
+    :func:`forward_score` of its policy observed through the student's ``observation_fn``."""
+    out: dict[str, Any] = {"export": export, "score": None}
+    try:
+        policy, obs_dim = go2_policy(export)
+    except (TypeError, ValueError):
+        return out  # the verdict names the problem
+    if obs_dim == 48:
+        out["score"] = forward_score(forward_eval(policy, seconds=2.0, observation_fn=observation_fn))
+    return out
 
 
 def forward_score(result: Any) -> float:
@@ -129,16 +147,16 @@ def forward_score(result: Any) -> float:
 def weights_problem(weights: Any, reward_fns: Any) -> str:
     """'' when WEIGHTS is a dict of finite numbers over known terms and ``reward_fns`` ({name: callable?})
     holds your five terms; else what is wrong."""
-    from rlkit.envs.go2_rewards import REWARD_TERMS
+    from rlkit.envs.go2_rewards import TERM_NAMES
 
     if not isinstance(reward_fns, dict) or set(reward_fns) != set(TERMS) or not all(reward_fns.values()):
         got = sorted(reward_fns) if isinstance(reward_fns, dict) else describe(reward_fns, 60)
         return f"REWARD_FNS must map the five term names {sorted(TERMS)} to your functions, got {got}."
     if not isinstance(weights, dict) or not weights:
         return f"WEIGHTS must be a dict {{term name: weight}}, got {describe(weights, 60)}."
-    unknown = sorted(set(weights) - set(REWARD_TERMS) - set(TERMS))
+    unknown = sorted(set(weights) - set(TERM_NAMES) - set(TERMS))
     if unknown:
-        return f"WEIGHTS names unknown terms {unknown}; the library's are {sorted(REWARD_TERMS)}."
+        return f"WEIGHTS names unknown terms {unknown}; the known ones are {sorted(TERM_NAMES)}."
     bad = [k for k, w in weights.items() if isinstance(w, bool) or not isinstance(w, int | float)
            or not math.isfinite(w)]
     if bad:
@@ -220,15 +238,24 @@ def observation_problem(got: Any, want: np.ndarray, label: str) -> str:
 def _make_observation(rng: np.random.Generator, budget: Budget):
     state = _obs_state()
     probe = Probe(f"{HELPERS}.observations(observation, inputs['states'])", {"states": [state]})
+    # the dtype as returned (the probe above reads the values as float64)
+    dtype = Probe(f"str(__import__('numpy').asarray(observation({HELPERS}.state_from(inputs['state']))).dtype)",
+                  {"state": state})
 
     def verify(results: list[ProbeResult]) -> Outcome:
         got = results[0].value
         if not isinstance(got, list) or len(got) != 1:
             return Outcome.failed("observation did not return one array per state.")
         problem = observation_problem(got[0], _hand_observation(state), "two hand-built robots")
-        return Outcome.failed(problem) if problem else Outcome.passed()
+        if problem:
+            return Outcome.failed(problem)
+        if results[1].value != "float32":
+            return Outcome.failed(f"two hand-built robots: the values are right but the dtype is {results[1].value}; "
+                                  "return float32, the dtype the env's observation space and the policy's network "
+                                  "use.")
+        return Outcome.passed()
 
-    return [probe], verify
+    return [probe, dtype], verify
 
 
 # ---------------------------------------------------------------- ex3, ex4: the terms, hand-derived
@@ -238,22 +265,42 @@ TERM_CASES: dict[str, list[tuple[dict[str, Any], dict[str, Any], list[float], st
     "tracking_lin_vel": [(
         {"command": [[0.5, 0.0, 0.3], [0.2, -0.1, 0.0]], "base_lin_vel": [[0.3, 0.1, 0.05], [0.2, -0.1, 0.4]]},
         {"tracking_sigma": 0.25}, [math.exp(-0.2), 1.0],
-        "err^2 = 0.2^2 + 0.1^2 = 0.05 -> exp(-0.05 / 0.25); robot 1 tracks exactly (v_z does not count)")],
+        "err^2 = 0.2^2 + 0.1^2 = 0.05 -> exp(-0.05 / 0.25); robot 1 tracks exactly (v_z does not count)"), (
+        {"command": [[0.5, 0.0, 0.0], [0.0, 0.2, 0.0]], "base_lin_vel": [[0.3, 0.1, 0.5], [0.0, -0.1, 0.0]]},
+        {"tracking_sigma": 0.1}, [math.exp(-0.5), math.exp(-0.9)],
+        "a narrower sigma 0.1 (sigma is a parameter): err^2 = 0.2^2 + 0.1^2 = 0.05 -> exp(-0.05 / 0.1); "
+        "robot 1: err^2 = 0^2 + 0.3^2 = 0.09 -> exp(-0.09 / 0.1)")],
     "tracking_ang_vel": [(
         {"command": [[0.5, 0.0, 0.5], [0.0, 0.0, -1.0]], "base_ang_vel": [[0.3, 0.2, 0.0], [0.0, 0.0, -0.5]]},
         {"tracking_sigma": 0.5}, [math.exp(-0.5), math.exp(-0.5)],
-        "yaw-rate error 0.5 on both robots -> exp(-0.25 / 0.5) (roll and pitch rates do not count)")],
+        "yaw-rate error 0.5 on both robots -> exp(-0.25 / 0.5) (roll and pitch rates do not count)"), (
+        {"command": [[0.0, 0.0, 0.2], [0.3, 0.0, -0.4]], "base_ang_vel": [[0.1, 0.3, 0.0], [0.0, 0.0, 0.2]]},
+        {"tracking_sigma": 1.0}, [math.exp(-0.04), math.exp(-0.36)],
+        "a wide sigma 1.0 (sigma is a parameter): yaw-rate errors 0.2 and -0.6 -> exp(-0.04 / 1), "
+        "exp(-0.36 / 1)")],
     "feet_air_time": [(
         {"command": [[0.5, 0.0, 0.0], [0.05, 0.0, 1.0]], "first_contact": [[True, False, False, True]] * 2,
          "touchdown_air_time": [[0.6, 0.0, 0.0, 0.3], [0.6, 0.0, 0.0, 0.3]]},
         {"air_time_target": 0.5, "command_threshold": 0.1}, [-0.1, 0.0],
-        "(0.6 - 0.5) + (0.3 - 0.5) = -0.1; robot 1's planar command 0.05 is below the threshold: 0")],
+        "(0.6 - 0.5) + (0.3 - 0.5) = -0.1; robot 1's planar command 0.05 is below the threshold: 0"), (
+        {"command": [[0.25, 0.0, 0.0], [0.3, 0.4, 0.0]], "first_contact": [[True, True, False, False]] * 2,
+         "touchdown_air_time": [[0.5, 0.1, 0.9, 0.0], [0.5, 0.1, 0.9, 0.0]]},
+        {"air_time_target": 0.2, "command_threshold": 0.3}, [0.0, 0.2],
+        "target 0.2 s, threshold 0.3 m/s (both are parameters): robot 0's planar command 0.25 is below the "
+        "threshold: 0; robot 1's is 0.5: (0.5 - 0.2) + (0.1 - 0.2) = 0.2 (feet 2 and 3 did not touch down)")],
     "foot_clearance": [(
         {"foot_height": [[0.1, 0.0, 0.02, 0.1], [0.0, 0.0, 0.0, 0.0]],
          "foot_vel": [[[0.25, 0.0, 0.3], [0.6, 0.8, 0.0], [0.0, 0.0, 0.5], [0.0, 4.0, 0.0]], [[0.0, 0.0, 0.0]] * 4]},
         {"foot_clearance_target": 0.1}, [0.1, 0.0],
         "|0.1 - 0.1| sqrt(0.25) + |0 - 0.1| sqrt(1) + |0.02 - 0.1| sqrt(0) + 0 = 0.1 (v_z does not count); "
-        "robot 1 stands still: 0")],
+        "robot 1 stands still: 0"), (
+        {"foot_height": [[0.0, 0.15, 0.05, 0.1], [0.0, 0.05, 0.05, 0.05]],
+         "foot_vel": [[[0.0, 0.25, 0.3], [2.4, 3.2, -1.0], [3.0, 4.0, 0.0], [0.096, 0.128, 0.0]],
+                      [[0.0, 0.09, 0.12], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]]},
+        {"foot_clearance_target": 0.05}, [0.245, 0.015],
+        "target 0.05 m (a parameter), planar speeds 0.25, 4, 5 and 0.16 m/s: 0.05 sqrt(0.25) + 0.1 sqrt(4) + "
+        "0 sqrt(5) + 0.05 sqrt(0.16) = 0.025 + 0.2 + 0 + 0.02 = 0.245 (without the root: 0.4205); robot 1 "
+        "swings one foot at 0.09 m/s planar (v_z 0.12 does not count): 0.05 sqrt(0.09) = 0.015")],
     "action_rate": [(
         {"action": [np.full(12, 0.1), np.full(12, -0.5)], "last_action": [np.zeros(12), np.full(12, -0.5)]},
         {}, [0.12, 0.0], "12 x 0.1^2 = 0.12; robot 1 repeats its action: 0")],
@@ -296,6 +343,7 @@ def _make_term(term: str):
 # ---------------------------------------------------------------- ex5: weights and a short training run
 
 TRAIN_PROBE = "train_forward(inputs['seed'], inputs['steps'], progress=False).export()"
+SELF_CHECK_TRAIN_PROBE = f"{HELPERS}.self_check_run({TRAIN_PROBE}, observation)"
 
 
 def _make_weights(rng: np.random.Generator, budget: Budget):
@@ -312,29 +360,34 @@ def _make_weights(rng: np.random.Generator, budget: Budget):
 
 
 def _make_training(rng: np.random.Generator, budget: Budget):
+    from rlkit.course.exercise import SHOW_ON_PASS
+
     steps = min(int(budget.train_steps), 2 * 256 * 24)  # the self-check only proves the pieces fit together
 
     def verify(results: list[ProbeResult]) -> Outcome:
+        value = results[0].value if isinstance(results[0].value, dict) else {}
+        export = value.get("export")
         try:
-            policy, obs_dim = go2_policy(results[0].value)
+            _, obs_dim = go2_policy(export)
         except (TypeError, ValueError) as exc:
             return Outcome.failed(str(exc))
         if obs_dim != 48:
             return Outcome.failed(f"the policy takes {obs_dim}-D observations; it must be trained on your 48-D "
                                   "observation (observation_fn=observation).")
-        history = results[0].value.get("history") or {}
+        history = export.get("history") or {}
         if "speed_error" not in history:
             return Outcome.failed("the history has no Go2 measures: train with train_go2 (it evaluates the robots).")
-        score = forward_score(forward_eval(policy, seconds=2.0))
-        return Outcome.passed(f"PPO trains on your terms ({steps:,} steps here, grader's 2-s score {score:.0f} %; "
-                              "the grader trains longer)")
+        score = value.get("score")
+        return Outcome.passed(f"PPO trains on your terms ({steps:,} steps here, grader's 2-s score {score:.0f} % "
+                              "through your observation; the grader trains longer)",
+                              **{SHOW_ON_PASS: True})  # the self-check prints the score, not only PASS
 
-    return [Probe(TRAIN_PROBE, {"steps": steps, "seed": 0})], verify
+    return [Probe(SELF_CHECK_TRAIN_PROBE, {"steps": steps, "seed": 0})], verify
 
 
 # ---------------------------------------------------------------- ex6: reward hacking, diagnosed
 
-DIAGNOSES = ("no_air_time", "wide_sigma", "alive_bonus", "healthy")
+DIAGNOSES = ("no_air_time", "standing_pays", "alive_bonus", "healthy")
 QUESTIONS = ("q1", "q2", "q3", "q4")
 
 
@@ -342,27 +395,33 @@ _make_answered = answers_form_check("HACKING", {q: DIAGNOSES for q in QUESTIONS}
 
 
 TERM_HINTS = {
-    "tracking_lin_vel": "exp(-sum((c_xy - v_b,xy)^2) / sigma) with c = state.command[:, :2], v = "
-                        "state.base_lin_vel[:, :2], sigma = params.tracking_sigma.",
-    "tracking_ang_vel": "exp(-(c_yaw - w_z)^2 / sigma): state.command[:, 2] and state.base_ang_vel[:, 2].",
-    "feet_air_time": "sum over the 4 feet of (touchdown_air_time - air_time_target) * first_contact, times 1 where "
-                     "|command[:, :2]| > command_threshold.",
-    "foot_clearance": "sum over the feet of |foot_height - foot_clearance_target| * sqrt(|foot_vel[:, :, :2]|).",
-    "action_rate": "sum over the 12 joints of (action - last_action)^2.",
+    "tracking_lin_vel": "a kernel of the squared planar velocity error: 1 on the command, falling off with the "
+                        "error; only x and y count (not v_z), and sigma is a parameter (params), never a number of "
+                        "yours: the cases use several.",
+    "tracking_ang_vel": "the same kernel on the yaw-rate error alone (roll and pitch rates do not count), with the "
+                        "same sigma from params.",
+    "feet_air_time": "paid only at a touchdown (first contact): each landing foot earns its swing time minus the "
+                     "target, negative for short swings; nothing while the planar command is below the threshold. "
+                     "Target and threshold come from params.",
+    "foot_clearance": "per foot, the height error times the square root of its planar speed (the norm of v_xy, not "
+                      "v_z): a standing foot costs nothing, and without the root a fast foot costs far too much; "
+                      "the target height comes from params.",
+    "action_rate": "the squared change of every action since the last step, summed over the 12 joints (not "
+                   "averaged).",
 }
 
 SUITE = Suite("09_go2_lab", [
     *nb03_ppo.your_ppo_checks("ex1_your_ppo"),
     Check("ex2_observation", "observation", 3, _make_observation,
-          hint="np.concatenate([state.base_lin_vel, ..., state.action], axis=1) in the table's order; joint "
-               "positions relative to state.default_pose."),
+          hint="the table's blocks side by side, in its order, one row per robot; joint positions relative to the "
+               "default pose, not as they are; float32, like the env's observations."),
     *[Check(cell, term, 1, _make_term(term), hint=TERM_HINTS[term]) for term, cell in TERMS.items()],
     Check("ex5_train_forward", "weights", 1, _make_weights,
           hint="WEIGHTS: a dict {term: weight}; positive tracking, a term that lifts the feet, no alive bonus."),
     Check("ex5_train_forward", "training_runs", 5, _make_training, kind="training",
-          hint="call train_go2 on the 'forward' commands with WEIGHTS, observation_fn=observation, "
-               "reward_fns=REWARD_FNS, config=replace(GO2_PPO, ...), the PPO_PIECES and the kwargs; return the "
-               "first element of the pair it returns."),
+          hint="train_go2 trains on exactly what you hand it: your observation function (the student edition has "
+               "no other), your reward terms and WEIGHTS, GO2_PPO with this seed and step count, your PPO pieces "
+               "and the keyword arguments; it returns a pair, and the run is its first element."),
     Check("ex6_hacking", "answered", 4, _make_answered,
           hint="each answer is one of the four diagnoses listed above the cell, as a string."),
 ])

@@ -17,6 +17,7 @@ import torch
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
+    Harness,
     Outcome,
     Probe,
     ProbeResult,
@@ -263,9 +264,43 @@ def linear_policy(theta: np.ndarray) -> Any:
     return lambda obs: int(np.dot(theta, obs) > 0)
 
 
-def _random_search_policy(value: Any) -> tuple[Any, dict[str, list[float]] | None]:
-    """(linear policy, curve) from random_search's (theta, curve) return value."""
-    theta = as_array(value[0]) if isinstance(value, list) and len(value) == 2 else None
+# The grader runs the student's random_search in a kernel of its own that holds only the answer cells'
+# definitions, and counts the env steps it takes (every gymnasium env made there is wrapped): a theta that
+# comes back without the search having stepped the env did not come from searching.
+HARNESS = Harness(("random_search",), setup="""
+import gymnasium as _gym
+
+_ENV_STEPS = [0]
+_make = _gym.make
+
+
+class _CountSteps(_gym.Wrapper):
+    def step(self, action):
+        _ENV_STEPS[0] += 1
+        return self.env.step(action)
+
+
+_gym.make = lambda *args, **kwargs: _CountSteps(_make(*args, **kwargs))
+
+
+def _search(seed, iterations):
+    _ENV_STEPS[0] = 0
+    theta, curve = random_search("CartPole-v1", iterations=iterations, seed=seed)
+    return theta, curve, _ENV_STEPS[0]
+""", workers=2)
+MIN_STEPS_PER_ITERATION = 16  # at least two 8-step episodes (CartPole's shortest) per iteration
+
+
+def _random_search_policy(value: Any, iterations: int) -> tuple[Any, dict[str, list[float]] | None]:
+    """(linear policy, curve) from what the harness returns: random_search's (theta, curve) and the env steps
+    it took."""
+    if not (isinstance(value, list) and len(value) == 3):
+        raise ValueError("random_search must return (theta of shape (4,), curve)")
+    stepped = int(value[2])
+    if stepped < MIN_STEPS_PER_ITERATION * iterations:
+        raise ValueError(f"random_search stepped the env {stepped} times in {iterations} iterations: the theta it "
+                         "returned did not come from searching (each iteration runs episodes of the env)")
+    theta = as_array(value[0])
     if theta is None or theta.shape != (4,) or not np.all(np.isfinite(theta)):
         raise ValueError("random_search must return (theta of shape (4,), curve)")
     curve = as_array(value[1])
@@ -274,11 +309,12 @@ def _random_search_policy(value: Any) -> tuple[Any, dict[str, list[float]] | Non
     return linear_policy(theta), None
 
 
-_make_random_search = seeds_training_check(
-    "random_search('CartPole-v1', iterations=inputs['iterations'], seed=inputs['seed'])",
-    lambda budget, seed: {"iterations": int(budget.rs_iterations), "seed": seed}, _random_search_policy,
-    "CartPole-v1", RS_THRESHOLD, REFERENCE_CURVE, seeds=lambda budget: budget.rs_seeds,
-    y_label="episode return", x_log=True)
+def _make_random_search(rng: np.random.Generator, budget: Budget) -> Any:
+    iterations = int(budget.rs_iterations)
+    return seeds_training_check(
+        "_search(inputs['seed'], inputs['iterations'])", lambda budget, seed: {"iterations": iterations, "seed": seed},
+        lambda value: _random_search_policy(value, iterations), "CartPole-v1", RS_THRESHOLD, REFERENCE_CURVE,
+        seeds=lambda budget: budget.rs_seeds, y_label="episode return", x_log=True, harness=HARNESS)(rng, budget)
 
 
 # ---------------------------------------------------------------- the suite

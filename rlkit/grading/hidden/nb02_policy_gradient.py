@@ -3,7 +3,7 @@
 Every input is drawn from the grader's generator, and every expected value comes from an independent
 computation here: explicit double sums over each episode for the returns and GAE, the analytic score
 function of a categorical and a Gaussian policy for the loss's gradient, and for the training check the
-grader's own evaluation of the exported policy on its own seeds. Nothing here imports rlkit.algos.
+grader's own evaluation of the exported policy on its own seeds. Nothing here imports rlkit.answer_key.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
+    Harness,
     Outcome,
     Probe,
     ProbeResult,
@@ -403,13 +404,25 @@ def _show_gae(case: dict[str, Any]) -> str:
 
 REFERENCE_CURVE = "curves/vpg_CartPole-v1.csv"
 THRESHOLD = 475.0
-TRAIN_PROBE = "train_reinforce('CartPole-v1', inputs['steps'], seed=inputs['seed'], progress=False).export()"
+# The grader trains, in a kernel of its own, VPG with the student's reinforce_targets and policy_gradient_loss
+# (and the reward_to_go they call): what train_reinforce in the notebook does, minus anything else it could do.
+HARNESS = Harness(("reinforce_targets", "policy_gradient_loss"), setup="""
+from rlkit.onpolicy import train_vpg as _train_vpg
+from rlkit.onpolicy.presets import preset as _preset
+
+
+def _train(seed, steps):
+    pieces = {"advantages_and_returns": reinforce_targets, "policy_gradient_loss": policy_gradient_loss}
+    return _train_vpg("CartPole-v1", _preset("vpg", "CartPole-v1", total_steps=steps, seed=seed), progress=False,
+                      **pieces)
+""", workers=2)
+TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps']).export()"
 
 
 _make_training = seeds_training_check(
-    TRAIN_PROBE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
+    TRAIN_RECIPE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
     lambda value: exported_policy(value, "train_reinforce"), "CartPole-v1", THRESHOLD, REFERENCE_CURVE,
-    seeds=lambda budget: budget.train_seeds, condition=" after the grade budget's env steps")
+    seeds=lambda budget: budget.train_seeds, condition=" after the grade budget's env steps", harness=HARNESS)
 
 
 # ---------------------------------------------------------------- the suite

@@ -17,6 +17,7 @@ import torch
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
+    Harness,
     Outcome,
     Probe,
     ProbeResult,
@@ -27,7 +28,7 @@ from rlkit.course.exercise import (
     exported_policy,
     seeds_training_check,
 )
-from rlkit.course.public.nb03_ppo import HELPERS, TRAIN_PROBE, gae_probe, tensor_note
+from rlkit.course.public.nb03_ppo import HELPERS, gae_probe, tensor_note
 
 # ---------------------------------------------------------------- ex1: the clipped surrogate
 
@@ -312,10 +313,26 @@ REFERENCE_CURVE = "curves/ppo_InvertedPendulum-v5.csv"
 THRESHOLD = 950.0
 
 
+# The student's three PPO functions, by name, in a harness kernel (08 and 09 train with them too).
+PPO_FUNCTIONS = ("advantages_and_returns", "clipped_surrogate_loss", "value_loss")
+PPO_PIECES_SETUP = "_PPO = {" + ", ".join(f"{name!r}: {name}" for name in PPO_FUNCTIONS) + "}\n"
+
+# The grader trains, in a kernel of its own, PPO with the student's three functions (what run_ppo does).
+HARNESS = Harness(PPO_FUNCTIONS, setup=PPO_PIECES_SETUP + """
+from rlkit.onpolicy import train_ppo as _train_ppo
+from rlkit.onpolicy.presets import preset as _preset
+
+
+def _train(seed, steps):
+    config = _preset("ppo", "InvertedPendulum-v5", total_steps=steps, seed=seed)
+    return _train_ppo("InvertedPendulum-v5", config, progress=False, **_PPO)
+""", workers=2)
+TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps']).export()"
+
 _make_training = seeds_training_check(
-    TRAIN_PROBE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
+    TRAIN_RECIPE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
     lambda value: exported_policy(value, "run_ppo"), "InvertedPendulum-v5", THRESHOLD, REFERENCE_CURVE,
-    seeds=lambda budget: budget.train_seeds)
+    seeds=lambda budget: budget.train_seeds, harness=HARNESS)
 
 
 # ---------------------------------------------------------------- ex5: reading the diagnostics

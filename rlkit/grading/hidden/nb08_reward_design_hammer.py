@@ -1,7 +1,7 @@
 """Hidden checks for 08_reward_design_hammer (instructor only; left out of the student release).
 
 Each reward term is compared, on inputs from the grader's generator, with the reference implementation
-(``rlkit.algos.hammer_rewards``, instructor-only too): random values over every branch and clip of its
+(``rlkit.answer_key.hammer_rewards``, instructor-only too): random values over every branch and clip of its
 formula, and the arguments the env really passes in random and scripted episodes. The weights are judged
 here with the reference terms, so a wrong term costs its own point only. The training check trains PPO on the
 student's terms and weights in the student's kernel, then measures here, on the grader's own start states,
@@ -18,6 +18,7 @@ import numpy as np
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
+    Harness,
     Outcome,
     Probe,
     ProbeResult,
@@ -29,7 +30,6 @@ from rlkit.course.exercise import (
 )
 from rlkit.course.public.nb08_reward_design_hammer import (
     TERM_FUNCTIONS,
-    TRAIN_PROBE,
     scripted_returns,
     terms_probe,
     weights_problem,
@@ -72,7 +72,7 @@ def _random_args(term: str, rng: np.random.Generator, n: int) -> list[list[Any]]
 
 def _simulated_args(rng: np.random.Generator, n_per_term: int) -> dict[str, list[list[Any]]]:
     """The arguments the env passes each term in a few episodes (random actions and the scripted policies)."""
-    from rlkit.algos.hammer_rewards import REWARD_FNS
+    from rlkit.answer_key.hammer_rewards import REWARD_FNS
     from rlkit.envs.hammer import HammerEnv, expert_policy, pushing_policy
 
     seen: dict[str, list[list[Any]]] = {k: [] for k in REWARD_FNS}
@@ -109,7 +109,7 @@ def _plain(args: list[Any]) -> list[Any]:
 
 def _make_term(term: str):
     def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
-        from rlkit.algos.hammer_rewards import REWARD_FNS
+        from rlkit.answer_key.hammer_rewards import REWARD_FNS
 
         cases = [_plain(a) for a in _random_args(term, rng, 16) + _simulated_args(rng, 16)[term]]
         reference = REWARD_FNS[term]
@@ -143,9 +143,11 @@ def _make_weights(rng: np.random.Generator, budget: Budget):
         problem = weights_problem(weights)
         if problem:
             return Outcome.failed(problem)
-        # here, with the reference terms (None: the env's own), so that a wrong term is not counted twice;
+        # here, with the reference terms (asked for by name), so that a wrong term is not counted twice;
         # the student's kernel has only the student edition of rlkit, without them
-        return weights_verdict(scripted_returns(None, weights, seeds))
+        from rlkit.answer_key.hammer_rewards import REWARD_FNS
+
+        return weights_verdict(scripted_returns(REWARD_FNS, weights, seeds))
 
     return [Probe("WEIGHTS")], verify
 
@@ -173,17 +175,41 @@ def _to_policy(value: Any) -> tuple[Any, dict[str, list[float]] | None]:
 
 def _success_rate(policy: Any, eval_seeds: list[int]) -> float:
     """Share of the grader's start states with the nail driven, in the reference env (only success counts)."""
+    from rlkit.answer_key.hammer_rewards import REWARD_FNS
     from rlkit.envs.hammer import evaluate_hammer
     from rlkit.envs.hammer_rewards import GOOD_WEIGHTS
 
-    return float(evaluate_hammer(policy, GOOD_WEIGHTS, eval_seeds)["success_rate"])
+    return float(evaluate_hammer(policy, GOOD_WEIGHTS, eval_seeds, reward_fns=REWARD_FNS)["success_rate"])
 
+
+# The grader trains, in a kernel of its own, PPO with the student's three PPO functions on the hammer with the
+# student's seven terms and WEIGHTS (what run_hammer does), and stops a seed early once its training
+# evaluation drives the nail from 80 % of the eval start states; the verdict is the grader's own measure.
+EARLY_STOP = ("success_rate", ">=", 0.8)
+HARNESS = Harness((*[name for name, _ in TERM_FUNCTIONS.values()], "WEIGHTS", *ppo_checks.PPO_FUNCTIONS),
+                  setup=ppo_checks.PPO_PIECES_SETUP + f"""
+from rlkit.course.public.nb08_reward_design_hammer import success_eval_fn as _success_eval_fn
+from rlkit.onpolicy import train_ppo as _train_ppo
+from rlkit.onpolicy.presets import preset as _preset
+
+_REWARD_FNS = {{{", ".join(f"{term!r}: {name}" for term, (name, _) in TERM_FUNCTIONS.items())}}}
+
+
+def _train(seed, steps, eval_every):
+    config = _preset("ppo", "rlkit/Hammer-v0", total_steps=steps, seed=seed, eval_every=eval_every,
+                     stop_at_metric={EARLY_STOP!r})
+    return _train_ppo("rlkit/Hammer-v0", config, env_kwargs={{"reward_fns": _REWARD_FNS, "weights": WEIGHTS}},
+                      eval_fn=_success_eval_fn(_REWARD_FNS, WEIGHTS), progress=False, **_PPO)
+""", workers=2)
+TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps'], inputs['eval_every']).export()"
 
 _make_training = seeds_training_check(
-    TRAIN_PROBE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed}, _to_policy,
-    "rlkit/Hammer-v0", SUCCESS_THRESHOLD, None, seeds=lambda budget: budget.train_seeds, n_eval=N_EVAL,
+    TRAIN_RECIPE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed,
+                                        "eval_every": int(budget.train_eval_every)}, _to_policy,
+    "rlkit/Hammer-v0", SUCCESS_THRESHOLD, "curves/ppo_rlkit-Hammer-v0.csv:success_rate",
+    seeds=lambda budget: budget.train_seeds, n_eval=N_EVAL,
     evaluator=_success_rate, score_label=f"the share of {N_EVAL} grader start states with the nail driven",
-    y_label="success rate")
+    y_label="success rate", harness=HARNESS)
 
 
 # ---------------------------------------------------------------- ex6: reward hacking, diagnosed

@@ -1,12 +1,12 @@
 """Hidden checks for 09_go2_lab (instructor only; left out of the student release).
 
 Exercise 1 reuses notebook 03's hidden checks (the student's PPO pieces on fresh random inputs). The
-observation and the reward terms are compared with the library's own (``default_observation`` and
-``rlkit.envs.go2_rewards``) on Go2 states drawn here: states the batched env really reaches under random
+observation and the reward terms are compared with the answer key's (``rlkit.answer_key.go2``, instructor-only
+too) on Go2 states drawn here: states the batched env really reaches under random
 joint targets (contacts, touchdowns, falls, resampled and zero commands), random states over every field,
 and random ``RewardParams``. The training check trains PPO with the student's observation, terms and
 weights in the student's kernel on the grade budget's seeds, then evaluates each policy here: 12 robots
-commanded 0.5 m/s forward for 20 s, observed through the library's 48-D layout, scored by the planar
+commanded 0.5 m/s forward for 20 s, observed through the answer key's 48-D layout, scored by the planar
 velocity they reach (a robot that falls counts as standing), whatever the reward said.
 """
 
@@ -20,6 +20,7 @@ import numpy as np
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
+    Harness,
     Make,
     Outcome,
     Probe,
@@ -31,7 +32,7 @@ from rlkit.course.exercise import (
 )
 from rlkit.course.public.nb09_go2_lab import (
     HELPERS,
-    TRAIN_PROBE,
+    TERMS,
     _make_weights,
     forward_eval,
     forward_score,
@@ -47,11 +48,13 @@ from rlkit.grading.hidden import nb03_ppo as ppo_checks
 
 def rollout_states(rng: np.random.Generator, n_robots: int = 8, n_states: int = 6) -> list[dict[str, Any]]:
     """Go2 states the env reaches under random joint targets: commands resampled every second (a quarter of
-    them zero), touchdowns, falls. States with a touchdown come first."""
+    them zero), touchdowns, falls. States with a touchdown come first (the env observes and rewards them with
+    the answer key's observation and terms, asked for by name)."""
+    from rlkit.answer_key.go2 import REWARD_FNS, observation
     from rlkit.envs.go2 import Go2VecEnv, go2_config
 
     cfg = go2_config("legged_gym", "joystick", "legged_gym", nthread=1, resample_seconds=1.0, zero_command_prob=0.25)
-    env = Go2VecEnv(n_robots, cfg, seed=int(rng.integers(10**6)))
+    env = Go2VecEnv(n_robots, cfg, seed=int(rng.integers(10**6)), observation_fn=observation, reward_fns=REWARD_FNS)
     seen = []
     try:
         env.reset(seed=int(rng.integers(10**6)))
@@ -120,8 +123,8 @@ def random_params(rng: np.random.Generator) -> dict[str, Any]:
 
 def _make_observation(kind: str) -> Make:
     def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
+        from rlkit.answer_key.go2 import observation as reference_observation
         from rlkit.course.public.nb09_go2_lab import state_from
-        from rlkit.envs.go2 import default_observation
 
         states = rollout_states(rng) if kind == "rollout" else random_states(rng)
         probe = Probe(f"{HELPERS}.observations(observation, inputs['states'])", {"states": states})
@@ -131,7 +134,7 @@ def _make_observation(kind: str) -> Make:
             if not isinstance(got, list) or len(got) != len(states):
                 return Outcome.failed("observation did not return one array per state.")
             for i, (d, value) in enumerate(zip(states, got)):
-                want = np.asarray(default_observation(state_from(d)), dtype=np.float64)
+                want = np.asarray(reference_observation(state_from(d)), dtype=np.float64)
                 where = "a state the env reached" if kind == "rollout" else "a random state"
                 problem = observation_problem(value, want, f"state {i + 1}/{len(states)} ({where}, "
                                                            f"{len(want)} robots)")
@@ -149,15 +152,15 @@ def _make_observation(kind: str) -> Make:
 
 def _make_term(term: str) -> Make:
     def make(rng: np.random.Generator, budget: Budget) -> tuple[list[Probe], Any]:
+        from rlkit.answer_key.go2 import REWARD_FNS
         from rlkit.course.public.nb09_go2_lab import params_from, state_from
-        from rlkit.envs.go2_rewards import REWARD_TERMS
 
         reached = rollout_states(rng)
         states = reached + random_states(rng)
         params = [None, random_params(rng), random_params(rng)]  # the defaults, then two random sets
         probes = [Probe(f"{HELPERS}.term_values({term}, inputs['states'], inputs['params'])",
                         {"states": states, "params": p}) for p in params]
-        reference = REWARD_TERMS[term]
+        reference = REWARD_FNS[term]
 
         def verify(results: list[ProbeResult]) -> Outcome:
             for p, res in zip(params, results):
@@ -200,28 +203,58 @@ def _to_policy(value: Any) -> tuple[Any, dict[str, list[float]] | None]:
 
 
 def _evaluate(policy: Any, eval_seeds: list[int]) -> float:
-    return forward_score(forward_eval(policy, seconds=EVAL_SECONDS, seed=int(eval_seeds[0]) % 2**31))
+    from rlkit.answer_key.go2 import observation  # the grader observes through the reference 48-D layout
 
+    return forward_score(forward_eval(policy, seconds=EVAL_SECONDS, seed=int(eval_seeds[0]) % 2**31,
+                                      observation_fn=observation))
+
+
+# The grader trains, in a kernel of its own, GO2_PPO with the student's PPO functions on the forward commands,
+# observing through the student's observation, rewarded by the student's five terms and WEIGHTS (what
+# train_forward does), and stops a seed early once its training evaluation tracks within 0.08 m/s.
+EARLY_STOP = ("speed_error", "<=", 0.08)  # the bar is 0.1 (80 %); the training evaluation lasts 10 s
+HARNESS = Harness(("observation", *TERMS, "WEIGHTS", *ppo_checks.PPO_FUNCTIONS),
+                  setup=ppo_checks.PPO_PIECES_SETUP + f"""
+from dataclasses import replace as _replace
+
+from rlkit.locomotion import GO2_PPO as _GO2_PPO, train_go2 as _train_go2
+
+_REWARD_FNS = {{{", ".join(f"{term!r}: {term}" for term in TERMS)}}}
+
+
+def _train(seed, steps, eval_every):
+    config = _replace(_GO2_PPO, total_steps=int(steps), seed=int(seed), eval_every=int(eval_every),
+                      stop_at_metric={EARLY_STOP!r})
+    run, _ = _train_go2("forward", WEIGHTS, observation_fn=observation, reward_fns=_REWARD_FNS, config=config,
+                        eval_seconds=10.0, progress=False, **_PPO)
+    return run
+""", workers=1)  # the Go2 env steps its robots on both cores already
+TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps'], inputs['eval_every']).export()"
 
 _make_training = seeds_training_check(
-    TRAIN_PROBE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed}, _to_policy, "go2:forward",
+    TRAIN_RECIPE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed,
+                                        "eval_every": int(budget.train_eval_every)}, _to_policy, "go2:forward",
     THRESHOLD, None, seeds=lambda budget: budget.train_seeds, n_eval=1,
     condition=f" (12 robots commanded 0.5 m/s for {EVAL_SECONDS:.0f} s)", evaluator=_evaluate,
     score_label="tracking score 100 (1 - mean |(0.5, 0) - v_xy| / 0.5) %",
-    y_label="tracking score % (training evaluations)")
+    y_label="tracking score % (training evaluations)", harness=HARNESS)
 
 
 # ---------------------------------------------------------------- ex6: reward hacking, diagnosed
 
-HACKING = {  # question -> (answer, why)
-    "q1": ("no_air_time", "nothing in that reward pays for a swing: the cheapest gait that tracks the speed keeps "
-                          "the feet a centimetre above the floor and all four down most of the time."),
-    "q2": ("wide_sigma", "with sigma = 1, standing under a 0.15 m/s command still earns exp(-0.0225) = 0.98 of the "
-                         "tracking reward: walking adds 2 %, not worth the penalties of moving."),
-    "q3": ("alive_bonus", "a per-step bonus larger than what tracking adds makes a long episode the goal: standing "
-                          "safely earns the most return, and the return stops measuring the task."),
-    "q4": ("healthy", "small tracking error, swings of several centimetres, no falls and a trot's alternating "
-                      "contacts: that is what the reward was meant to produce."),
+HACKING = {  # question -> (answer, why); each question describes a reference row of data/go2/lessons.csv
+    "q1": ("no_air_time", "nothing in that reward pays for a swing: the cheapest gait keeps the feet about a "
+                          "centimetre above the floor (1.2 cm against 6.3 cm with feet_air_time), and the shuffle "
+                          "tracks and balances worse (0.17 m/s off, a quarter of the robots fall)."),
+    "q2": ("standing_pays", "standing still under a command c earns exp(-c^2 / sigma) of the tracking reward: 0.85 "
+                            "at 0.2 m/s already with legged_gym's sigma 0.25 (0.96 with sigma 1, which stands too). "
+                            "Walking adds at most 15 %, not worth the penalties of moving: the speed error is about "
+                            "the command itself."),
+    "q3": ("alive_bonus", "+5 per second for not falling is more than three times the whole tracking reward: the "
+                          "return (121 against 26) is mostly the bonus and stops measuring the task, while tracking "
+                          "got worse (0.07 against 0.04 m/s) and a third of the robots still fall."),
+    "q4": ("healthy", "a small tracking error (0.04 m/s), swings of several centimetres and no falls: what the "
+                      "reward was meant to produce."),
 }
 
 SUITE = Suite("09_go2_lab", [
