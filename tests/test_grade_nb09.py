@@ -1,12 +1,13 @@
 """Grading 09_go2_lab end to end with the real grader: the solution gets full marks, the untouched student
-notebook gets 0 without crashing, and mutants (one bug each) land strictly in between.
+notebook gets 0 without crashing, mutants (one bug each) land strictly in between, and cheats (the pretrained
+policy handed back, the library's own functions imported) get no points for what they did not write.
 
-Two grading runs, one submission at a time (the trainings use both cores). The ``grade`` budget for the
-solution alone: its training check trains the Go2 forward task on 2 seeds x 1.5M steps (about 4 minutes on
-a quiet 2-core machine, about 15 on one shared with two other trainings). The ``smoke`` budget for the
-untouched notebook and the mutants, whose bugs are in unit checks: in smoke every training check fails (12k
-steps are far too few to walk), so each mutant scores 22 - 5 - what its bug costs (about 1.5 minutes per
-submission).
+Two grading runs, two submissions at a time. The ``grade`` budget for the
+solution and the cheats: the grader trains the solution's pieces on the Go2 forward task on 2 seeds of its
+own, at most 1.2M steps each, stopping a seed once its training evaluation tracks within 0.08 m/s; the
+cheats' pieces are stubs, which fail at once. The ``smoke`` budget for the untouched notebook and the
+mutants, whose bugs are in unit checks: in smoke every training check fails (12k steps are far too few to
+walk), so each mutant scores 22 - 5 - what its bug costs.
 """
 
 import copy
@@ -23,7 +24,8 @@ pytestmark = pytest.mark.slow
 ASSIGNMENT = "09_go2_lab"
 FULL = 22.0
 TRAINING_POINTS = 5.0
-OPTIONS = dict(seed=5, jobs=1, cell_timeout_s=300, test_timeout_s=120, submission_timeout_s=2700, memory_mb=3000)
+# two submissions at a time: the training uses both cores, but the others are notebook runs and stubs
+OPTIONS = dict(seed=5, jobs=2, cell_timeout_s=300, test_timeout_s=120, submission_timeout_s=2700, memory_mb=3000)
 TRAINING = "ppo_go2_forward"
 PPO_CHECKS = {"ppo_surrogate", "ppo_value_loss", "ppo_gae"}
 OBS_CHECKS = {"observation_rollout", "observation_random"}
