@@ -199,23 +199,23 @@ def _blank(n: int, **values: Any) -> dict[str, Any]:
     return state_dict(Go2State.blank(n, **values))
 
 
-def _obs_state() -> dict[str, Any]:
-    """Two robots whose every observed quantity is distinct, so a block in the wrong place shows."""
+def _obs_case() -> tuple[dict[str, Any], np.ndarray]:
+    """Two robots whose every observed quantity is distinct, so a block in the wrong place shows, and their
+    observation worked out on paper from the same numbers (data for this one state, not a function of states:
+    the release holds no function that computes exercise 2's answer)."""
     from rlkit.envs.go2 import DEFAULT_POSES
 
     pose = np.asarray(DEFAULT_POSES["legged_gym"])
     k = np.arange(12) / 100.0
-    return _blank(
-        2, base_lin_vel=[[0.5, 0.1, -0.02], [-0.3, 0.2, 0.01]], base_ang_vel=[[0.05, -0.04, 0.3], [0.0, 0.1, -0.6]],
-        projected_gravity=[[0.1, 0.0, -0.995], [0.0, -0.2, -0.98]], command=[[0.5, 0.0, 0.2], [-0.4, 0.3, -0.5]],
-        joint_pos=[pose + 0.1 + k, pose - k], joint_vel=[1.0 + k, -2.0 + k], action=[0.2 - k, 0.5 * k],
-        last_action=np.full((2, 12), 9.0))
-
-
-def _hand_observation(d: Mapping[str, Any]) -> np.ndarray:
-    """Exercise 2's table, written out: the blocks in order."""
-    return np.concatenate([d["base_lin_vel"], d["base_ang_vel"], d["projected_gravity"], d["command"],
-                           d["joint_pos"] - d["default_pose"], d["joint_vel"], d["action"]], axis=1)
+    lin, ang = [[0.5, 0.1, -0.02], [-0.3, 0.2, 0.01]], [[0.05, -0.04, 0.3], [0.0, 0.1, -0.6]]
+    gravity, command = [[0.1, 0.0, -0.995], [0.0, -0.2, -0.98]], [[0.5, 0.0, 0.2], [-0.4, 0.3, -0.5]]
+    offset, joint_vel, action = [0.1 + k, -k], [1.0 + k, -2.0 + k], [0.2 - k, 0.5 * k]  # offset: q - q0
+    state = _blank(2, base_lin_vel=lin, base_ang_vel=ang, projected_gravity=gravity, command=command,
+                   joint_pos=[pose + o for o in offset], joint_vel=joint_vel, action=action,
+                   last_action=np.full((2, 12), 9.0))
+    expected = np.hstack([np.asarray(block, dtype=np.float64) for block in
+                          (lin, ang, gravity, command, offset, joint_vel, action)])
+    return state, expected
 
 
 def observation_problem(got: Any, want: np.ndarray, label: str) -> str:
@@ -236,7 +236,7 @@ def observation_problem(got: Any, want: np.ndarray, label: str) -> str:
 
 
 def _make_observation(rng: np.random.Generator, budget: Budget):
-    state = _obs_state()
+    state, expected = _obs_case()
     probe = Probe(f"{HELPERS}.observations(observation, inputs['states'])", {"states": [state]})
     # the dtype as returned (the probe above reads the values as float64)
     dtype = Probe(f"str(__import__('numpy').asarray(observation({HELPERS}.state_from(inputs['state']))).dtype)",
@@ -246,7 +246,7 @@ def _make_observation(rng: np.random.Generator, budget: Budget):
         got = results[0].value
         if not isinstance(got, list) or len(got) != 1:
             return Outcome.failed("observation did not return one array per state.")
-        problem = observation_problem(got[0], _hand_observation(state), "two hand-built robots")
+        problem = observation_problem(got[0], expected, "two hand-built robots")
         if problem:
             return Outcome.failed(problem)
         if results[1].value != "float32":

@@ -211,8 +211,10 @@ def _evaluate(policy: Any, eval_seeds: list[int]) -> float:
 
 # The grader trains, in a kernel of its own, GO2_PPO with the student's PPO functions on the forward commands,
 # observing through the student's observation, rewarded by the student's five terms and WEIGHTS (what
-# train_forward does), and stops a seed early once its training evaluation tracks within 0.08 m/s.
-EARLY_STOP = ("speed_error", "<=", 0.08)  # the bar is 0.1 (80 %); the training evaluation lasts 10 s
+# train_forward does), and stops a seed early once its training evaluation (20 s) tracks within 0.07 m/s.
+# the bar is 0.1 (80 %); 0.07 leaves room for the grader's other start states (0.08 over a 10-s training
+# evaluation stopped a seed that then scored 78 % on the grader's 20 s)
+EARLY_STOP = ("speed_error", "<=", 0.07)
 HARNESS = Harness(("observation", *TERMS, "WEIGHTS", *ppo_checks.PPO_FUNCTIONS),
                   setup=ppo_checks.PPO_PIECES_SETUP + f"""
 from dataclasses import replace as _replace
@@ -226,7 +228,7 @@ def _train(seed, steps, eval_every):
     config = _replace(_GO2_PPO, total_steps=int(steps), seed=int(seed), eval_every=int(eval_every),
                       stop_at_metric={EARLY_STOP!r})
     run, _ = _train_go2("forward", WEIGHTS, observation_fn=observation, reward_fns=_REWARD_FNS, config=config,
-                        eval_seconds=10.0, progress=False, **_PPO)
+                        progress=False, **_PPO)
     return run
 """, workers=1)  # the Go2 env steps its robots on both cores already
 TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps'], inputs['eval_every']).export()"
