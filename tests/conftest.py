@@ -27,3 +27,12 @@ def reference_answers(monkeypatch):
     """The switch on: what a test trains or evaluates without a function takes the answer key's (as the
     instructor-side commands do); worker processes inherit it."""
     monkeypatch.setenv("RLKIT_REFERENCE_ANSWERS", "1")
+
+
+@pytest.fixture
+def selfcheck_env(monkeypatch):
+    """A student's kernel, not the grader's or CI's: self-checks run (no autograde mode), report instead of
+    raising (no strict mode), in the smoke budget."""
+    for var in ("NBGRADER_EXECUTION", "RLKIT_STRICT_CHECKS"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("RLKIT_BUDGET", "smoke")

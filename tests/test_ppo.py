@@ -358,3 +358,22 @@ def test_stop_at_metric_ends_training_at_the_first_evaluation_that_passes_it(ref
     assert below.env_steps == 512  # never passed: trained to total_steps
     with pytest.raises(KeyError, match="no evaluation measures"):
         train_ppo("CartPole-v1", replace(cfg, stop_at_metric=("nope", ">=", 0.0)), progress=False)
+
+
+def test_keep_best_metric_hands_back_the_policy_of_the_best_evaluation(reference_answers):
+    import copy
+
+    seen, scores = [], iter([1.0, 3.0, 2.0, 0.5, 0.0, 0.0])
+
+    def eval_fn(actor, obs_rms):
+        seen.append(copy.deepcopy(actor.state_dict()))
+        return {"score": next(scores)}
+
+    cfg = PPOConfig(num_envs=2, num_steps=64, total_steps=384, eval_every=128, eval_episodes=1, seed=0,
+                    keep_best_metric=("score", "max"))
+    run = train_ppo("CartPole-v1", cfg, eval_fn=eval_fn, progress=False)
+    assert run.history["score"] == [1.0, 3.0, 2.0, 0.5]  # evaluated at 0, 128, 256, 384 steps
+    best, last = seen[1], seen[-1]
+    state = run.actor.state_dict()
+    assert all(torch.equal(state[k], best[k]) for k in state)  # the policy of the 128-step evaluation
+    assert not all(torch.equal(best[k], last[k]) for k in state)

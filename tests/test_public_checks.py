@@ -23,11 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 GO2 = "09_go2_lab"
 
 
-@pytest.fixture(autouse=True)
-def _plain_env(monkeypatch):
-    for var in ("NBGRADER_EXECUTION", "RLKIT_STRICT_CHECKS"):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("RLKIT_BUDGET", "smoke")
+pytestmark = pytest.mark.usefixtures("selfcheck_env")
 
 
 def solution_namespace(assignment: str, mutations: dict[str, tuple[str, str]] | None = None,

@@ -14,11 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ASSIGNMENT = "01_spinning_up_concepts"
 
 
-@pytest.fixture(autouse=True)
-def _plain_env(monkeypatch):
-    for var in ("NBGRADER_EXECUTION", "RLKIT_STRICT_CHECKS"):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("RLKIT_BUDGET", "smoke")
+pytestmark = pytest.mark.usefixtures("selfcheck_env")
 
 
 def run_check(ns: dict, exercise: str) -> bool:

@@ -76,6 +76,9 @@ class PPOConfig:
     # stop once an evaluation's eval_fn measure passes a bar: (name, ">=" or "<=", value), e.g. the grader's
     # early stop ("success_rate", ">=", 0.8)
     stop_at_metric: tuple[str, str, float] | None = None
+    # hand back the policy of the best evaluation, not the last: (name, "max" or "min") of an eval_fn measure
+    # or "eval_return" (kept in memory: a resumed run keeps only what it evaluates after the resume)
+    keep_best_metric: tuple[str, str] | None = None
     checkpoint_every: int = 100_000  # env steps between checkpoints (when a checkpoint_dir is given)
     torch_threads: int | None = 1  # torch threads while training (None: leave the setting alone)
     seed: int = 0  # seeds torch, numpy, python and the envs (env i gets seed + i)

@@ -14,6 +14,7 @@ runs; the episodes in progress there are cut and bootstrapped like a time-limit 
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -292,6 +293,7 @@ class TrainingRun:
         self._started = time.perf_counter()
         self._bar = progress_bar(config.total_steps, desc=f"{name} {env_id}") if progress else None
         self._last_eval_step = -1
+        self._best: tuple[float, int, dict[str, Any], dict[str, Any] | None] | None = None  # keep_best_metric
         self._closed = False
 
     def attach(
@@ -357,7 +359,23 @@ class TrainingRun:
                 self.history.setdefault(key, []).append(value)
             self._emit(step, {"eval_return": result.mean, "eval_std": result.std, **extra})
         self.last_eval, self._last_eval_step = result, step
+        if record and self.config.keep_best_metric is not None:
+            self._remember_if_best(step, {"eval_return": result.mean, **extra})
         return result
+
+    def _remember_if_best(self, step: int, measures: Mapping[str, float]) -> None:
+        """Keep a copy of the actor and normalizer when this evaluation is the best so far (keep_best_metric)."""
+        name, sense = self.config.keep_best_metric
+        if sense not in ("max", "min"):
+            raise ValueError(f"keep_best_metric={(name, sense)!r}: the sense must be 'max' or 'min'.")
+        if name not in measures:
+            raise KeyError(f"keep_best_metric names {name!r}, which no evaluation measures (it has "
+                           f"{sorted(measures)}); pass an eval_fn that returns it.")
+        value = float(measures[name])
+        best = self._best
+        if best is None or (value > best[0] if sense == "max" else value < best[0]):
+            rms = copy.deepcopy(self.obs_rms.state_dict()) if self.obs_rms is not None else None
+            self._best = (value, step, copy.deepcopy(self.actor.state_dict()), rms)
 
     def start(self) -> None:
         """Evaluate the initial policy (the 'random policy' point of the curve) unless resuming."""
@@ -418,6 +436,11 @@ class TrainingRun:
             # a resumed, already finished run re-evaluates without adding a duplicate point to the curve
             self.evaluate(step, record=self._last_eval_step != step)
         assert self.last_eval is not None
+        if self._best is not None and self._best[1] != self._last_eval_step:  # the best evaluation's policy
+            _, _, actor_state, rms_state = self._best
+            self.actor.load_state_dict(actor_state)
+            if rms_state is not None and self.obs_rms is not None:
+                self.obs_rms.load_state_dict(rms_state)
         self.close()
         return OnPolicyResult(
             actor=self.actor,

@@ -197,7 +197,7 @@ _REWARD_FNS = {{{", ".join(f"{term!r}: {name}" for term, (name, _) in TERM_FUNCT
 
 def _train(seed, steps, eval_every):
     config = _preset("ppo", "rlkit/Hammer-v0", total_steps=steps, seed=seed, eval_every=eval_every,
-                     stop_at_metric={EARLY_STOP!r})
+                     stop_at_metric={EARLY_STOP!r}, keep_best_metric=("success_rate", "max"))
     return _train_ppo("rlkit/Hammer-v0", config, env_kwargs={{"reward_fns": _REWARD_FNS, "weights": WEIGHTS}},
                       eval_fn=_success_eval_fn(_REWARD_FNS, WEIGHTS), progress=False, **_PPO)
 """, workers=2)

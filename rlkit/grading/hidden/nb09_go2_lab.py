@@ -211,7 +211,8 @@ def _evaluate(policy: Any, eval_seeds: list[int]) -> float:
 
 # The grader trains, in a kernel of its own, GO2_PPO with the student's PPO functions on the forward commands,
 # observing through the student's observation, rewarded by the student's five terms and WEIGHTS (what
-# train_forward does), and stops a seed early once its training evaluation (20 s) tracks within 0.07 m/s.
+# train_forward does), and stops a seed early once its training evaluation (20 s) tracks within 0.07 m/s; a
+# seed that never does hands back its best evaluated policy (a seed can peak before the last evaluation).
 # the bar is 0.1 (80 %); 0.07 leaves room for the grader's other start states (0.08 over a 10-s training
 # evaluation stopped a seed that then scored 78 % on the grader's 20 s)
 EARLY_STOP = ("speed_error", "<=", 0.07)
@@ -226,7 +227,7 @@ _REWARD_FNS = {{{", ".join(f"{term!r}: {term}" for term in TERMS)}}}
 
 def _train(seed, steps, eval_every):
     config = _replace(_GO2_PPO, total_steps=int(steps), seed=int(seed), eval_every=int(eval_every),
-                      stop_at_metric={EARLY_STOP!r})
+                      stop_at_metric={EARLY_STOP!r}, keep_best_metric=("speed_error", "min"))
     run, _ = _train_go2("forward", WEIGHTS, observation_fn=observation, reward_fns=_REWARD_FNS, config=config,
                         progress=False, **_PPO)
     return run
