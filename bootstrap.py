@@ -33,7 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 STAMP = VENV / ".rlkit-installed"
-SUPPORTED = ((3, 10), (3, 13))
+SUPPORTED = ((3, 11), (3, 13))  # 3.11: minari 0.5.4 (the expert datasets) needs it
 
 
 def venv_python() -> Path:

@@ -7,10 +7,18 @@
 configuration: envs, rollout length, minibatch, epochs, network sizes, observation and reward
 normalization, one torch thread), alternating rounds in the same process, and prints env steps/s of each,
 their ratio, and the raw rate of the same vector env under random actions.
+
+``rlkit bench ddpg-vs-sb3`` times gradient steps only: rlkit's TD3 (``DDPGAgent.update`` on a batch from its
+replay) and SB3's TD3 (``model.train``) with matched settings (256x256 ReLU actor and twin critics, batch 256,
+policy delay 2, target noise 0.2 clipped at 0.5, tau 0.005, Adam at 3e-4, the same torch threads, HalfCheetah-v5
+shapes), each sampling from a replay of the same random transitions, alternating rounds in the same process.
+It prints updates/s of each, their ratio, and the update's achieved GFLOP/s (an analytic count, see
+:func:`ddpg_update_flops`) against a 256x256x256 float32 matmul timed in the same rounds: the machine's limit.
 """
 
 from __future__ import annotations
 
+import itertools
 import statistics
 import time
 from collections.abc import Callable
@@ -19,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BenchRow", "go2_throughput", "go2_training", "ppo_vs_sb3", "raw_env_rate"]
+__all__ = ["BenchRow", "ddpg_update_flops", "ddpg_vs_sb3", "go2_throughput", "go2_training", "matmul_gflops",
+           "ppo_vs_sb3", "raw_env_rate"]
 
 
 @dataclass
@@ -129,6 +138,185 @@ def ppo_vs_sb3(env_id: str = "HalfCheetah-v5", steps: int = 100_000, rounds: int
         + " (env: inside envs.step; policy: the rest of the rollout; update: GAE + minibatch epochs)")
     return {"env_id": env_id, "steps": steps, "rounds": rounds, "ratio": ratio, "rlkit_time_share": share,
             **{k: {"median": v.median, "rates": v.rates} for k, v in rows.items()}}
+
+
+def ddpg_update_flops(cfg: Any, obs_dim: int, act_dim: int) -> float:
+    """Floating-point operations of one DDPG/TD3 gradient step, averaged over the policy delay (analytic).
+
+    A linear layer's forward costs ``2 * B * in * out`` (multiply-adds of the matmul; biases and activations
+    are left out), its backward about twice that (the gradients of its input and of its weight). Per update:
+    the target's forwards (mu'(s') and each target critic), each online critic's forward and backward, and
+    every ``policy_delay`` steps the actor loss's forward and backward through the actor and Q1. Adam and the
+    Polyak update (a few operations per parameter) are left out.
+    """
+    b = cfg.batch_size
+
+    def forward(sizes: list[int]) -> int:
+        return 2 * b * sum(n_in * n_out for n_in, n_out in itertools.pairwise(sizes))
+
+    actor = forward([obs_dim, *cfg.hidden, act_dim])
+    critic = forward([obs_dim + act_dim, *cfg.hidden, 1])
+    n_q = 2 if cfg.twin_critics else 1
+    target = actor + n_q * critic  # mu'(s'), then Q'(s', a') of each target critic (no backward)
+    critics = 3 * n_q * critic  # forward + backward of each online critic
+    policy = 3 * (actor + critic)  # -Q1(s, mu(s)).mean(): forward and backward through the actor and Q1
+    return float(target + critics + policy / cfg.policy_delay)
+
+
+def matmul_gflops(n: int = 256, seconds: float = 0.25) -> float:
+    """GFLOP/s of an ``n x n x n`` float32 matmul (``2 n^3`` FLOPs) on the current torch threads, timed for
+    about ``seconds``: the rate a small dense layer's math could reach on this machine."""
+    import torch
+
+    a, b, out = torch.randn(n, n), torch.randn(n, n), torch.empty(n, n)
+    for _ in range(10):  # warm up the BLAS (thread pool, caches)
+        torch.mm(a, b, out=out)
+    reps, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        for _ in range(20):
+            torch.mm(a, b, out=out)
+        reps += 20
+    return 2 * n**3 * reps / elapsed / 1e9
+
+
+def _random_transitions(size: int, obs_dim: int, act_dim: int, seed: int) -> dict[str, np.ndarray]:
+    """``size`` random transitions (Gaussian observations and rewards, uniform actions in [-1, 1], 1% terminal)."""
+    rng = np.random.default_rng(seed)
+    return {"obs": rng.standard_normal((size, obs_dim), dtype=np.float32),
+            "action": rng.uniform(-1.0, 1.0, (size, act_dim)).astype(np.float32),
+            "reward": rng.standard_normal(size, dtype=np.float32),
+            "next_obs": rng.standard_normal((size, obs_dim), dtype=np.float32),
+            "terminated": rng.random(size) < 0.01}
+
+
+def _rlkit_updates(cfg: Any, data: dict[str, np.ndarray], seed: int,
+                   fns: dict[str, Any]) -> Callable[[int], float]:
+    """rlkit's agent on a replay holding ``data``: a function that runs ``n`` updates and returns updates/s."""
+    import torch
+
+    from rlkit.offpolicy.ddpg import DDPGAgent, ddpg_functions
+    from rlkit.offpolicy.replay import ReplayBuffer
+
+    size, obs_dim = data["obs"].shape
+    act_dim = data["action"].shape[1]
+    replay = ReplayBuffer(size, obs_dim, act_dim)
+    replay.add(data["obs"], data["action"], data["reward"], data["next_obs"], data["terminated"], cfg.gamma)
+    agent = DDPGAgent(obs_dim, -torch.ones(act_dim), torch.ones(act_dim), cfg, ddpg_functions(cfg, **fns))
+    rng = np.random.default_rng(seed)
+
+    def run(n: int) -> float:
+        start = time.perf_counter()
+        for _ in range(n):
+            agent.update(replay.sample(cfg.batch_size, rng))
+        return n / (time.perf_counter() - start)
+
+    return run
+
+
+def _sb3_updates(cfg: Any, data: dict[str, np.ndarray], seed: int) -> Callable[[int], float]:
+    """SB3's TD3 (DDPG for a config without twin critics) with the same settings and its replay filled with
+    ``data``: a function that runs ``model.train(gradient_steps=n)`` and returns updates/s."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import DDPG, TD3
+    from stable_baselines3.common.logger import Logger
+
+    size, obs_dim = data["obs"].shape
+    act_dim = data["action"].shape[1]
+
+    class Shapes(gym.Env):  # only the spaces are used: train() never steps an env
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
+
+    policy_kwargs = {"net_arch": list(cfg.hidden), "activation_fn": getattr(torch.nn, cfg.activation)}
+    common = {"learning_rate": cfg.critic_lr, "buffer_size": size, "learning_starts": 0,
+              "batch_size": cfg.batch_size, "tau": cfg.tau, "gamma": cfg.gamma, "policy_kwargs": policy_kwargs,
+              "seed": seed, "device": "cpu", "verbose": 0}
+    if cfg.twin_critics:
+        model = TD3("MlpPolicy", Shapes(), policy_delay=cfg.policy_delay, target_policy_noise=cfg.policy_noise,
+                    target_noise_clip=cfg.noise_clip, **common)
+    else:
+        model = DDPG("MlpPolicy", Shapes(), **common)
+    model.set_logger(Logger(None, []))  # train() records its losses; learn() would have set one up
+    buffer = model.replay_buffer  # (size, n_envs=1, ...) arrays, filled directly
+    buffer.observations[:, 0] = data["obs"]
+    buffer.next_observations[:, 0] = data["next_obs"]
+    buffer.actions[:, 0] = data["action"]
+    buffer.rewards[:, 0] = data["reward"]
+    buffer.dones[:, 0] = data["terminated"]
+    buffer.timeouts[:] = 0.0
+    buffer.pos, buffer.full = 0, True
+    np.random.seed(seed)  # SB3 samples with numpy's global generator
+
+    def run(n: int) -> float:
+        start = time.perf_counter()
+        model.train(gradient_steps=n, batch_size=cfg.batch_size)
+        return n / (time.perf_counter() - start)
+
+    return run
+
+
+def ddpg_vs_sb3(updates: int = 1_000, rounds: int = 3, threads: int = 1, config: Any = None,
+                obs_dim: int = 17, act_dim: int = 6, replay_size: int = 20_000, seed: int = 0,
+                log: Callable[[str], None] = print, **fns: Any) -> dict[str, Any]:
+    """Alternate rounds of ``updates`` gradient steps of rlkit's TD3 and SB3's TD3 (``config``: a
+    :class:`~rlkit.offpolicy.ddpg.TD3Config`, 256x256 by default; a DDPGConfig compares against SB3's DDPG),
+    each with a 256x256x256 matmul timed in the same round; return (and print) updates/s, their ratio and the
+    achieved GFLOP/s against the matmul's. Shapes default to HalfCheetah-v5's (obs 17, act 6). ``fns``: the
+    student functions by name (left out: the answer key's with the switch on, as ``rlkit bench`` sets)."""
+    import torch
+
+    from rlkit.offpolicy.ddpg import TD3Config
+    from rlkit.run import torch_settings
+
+    try:
+        import stable_baselines3
+    except ModuleNotFoundError:
+        raise SystemExit("rlkit bench ddpg-vs-sb3 needs Stable-Baselines3: pip install stable-baselines3==2.9.2 "
+                         "(python3 bootstrap.py setup installs it)") from None
+    cfg = config or TD3Config()
+    if cfg.actor_lr != cfg.critic_lr:
+        raise ValueError(f"SB3 takes one learning rate; the config has actor_lr={cfg.actor_lr} and "
+                         f"critic_lr={cfg.critic_lr}")
+    name = "TD3" if cfg.twin_critics else "DDPG"
+    flops = ddpg_update_flops(cfg, obs_dim, act_dim)
+    data = _random_transitions(replay_size, obs_dim, act_dim, seed)
+    rows = {"rlkit": BenchRow(f"rlkit {name}", []), "sb3": BenchRow(f"SB3 {name}", []),
+            "matmul": BenchRow("matmul 256x256x256", [])}
+    with torch_settings(threads):
+        torch.manual_seed(seed)
+        contenders = {"rlkit": _rlkit_updates(cfg, data, seed, fns), "sb3": _sb3_updates(cfg, data, seed)}
+        log(f"ddpg-vs-sb3: {name}, hidden {list(cfg.hidden)} {cfg.activation}, batch {cfg.batch_size}, policy "
+            f"delay {cfg.policy_delay}, obs {obs_dim}, act {act_dim}, replay {replay_size:,} random transitions; "
+            f"{rounds} alternating rounds of {updates:,} updates; {flops / 1e6:.1f} MFLOP per update; torch "
+            f"{torch.__version__}, SB3 {stable_baselines3.__version__}, {torch.get_num_threads()} torch thread(s)")
+        for run in contenders.values():  # warm-up, untimed
+            run(max(updates // 10, 2 * cfg.policy_delay))
+        for r in range(rounds):
+            for key, run in contenders.items():
+                rows[key].rates.append(run(updates))
+            rows["matmul"].rates.append(matmul_gflops())
+            log(f"  round {r + 1}: rlkit {rows['rlkit'].rates[-1]:,.1f}  SB3 {rows['sb3'].rates[-1]:,.1f} updates/s "
+                f"({rows['rlkit'].rates[-1] / rows['sb3'].rates[-1]:.2f}x)  matmul {rows['matmul'].rates[-1]:,.1f} "
+                "GFLOP/s")
+    limit = rows["matmul"].median
+    ratio = rows["rlkit"].median / rows["sb3"].median
+    out: dict[str, Any] = {"algo": name, "updates": updates, "rounds": rounds, "threads": threads,
+                           "flops_per_update": flops, "ratio": ratio,
+                           "matmul": {"median": limit, "rates": rows["matmul"].rates}}
+    log("")
+    log(f"{'contender':24s} {'updates/s':>10s} {'GFLOP/s':>8s} {'of matmul':>9s}   rounds (updates/s)")
+    for key in ("rlkit", "sb3"):
+        row = rows[key]
+        gflops = row.median * flops / 1e9
+        out[key] = {"median": row.median, "rates": row.rates, "gflops": gflops, "share_of_matmul": gflops / limit}
+        log(f"{row.name:24s} {row.median:10,.1f} {gflops:8.1f} {gflops / limit:9.0%}   "
+            + " ".join(f"{x:,.1f}" for x in row.rates))
+    log(f"{rows['matmul'].name:24s} {'':10s} {limit:8.1f} {1:9.0%}   "
+        + " ".join(f"{x:,.1f}" for x in rows["matmul"].rates) + " (GFLOP/s)")
+    log(f"\nrlkit / SB3 = {ratio:.2f}x (medians; per round "
+        + ", ".join(f"{a / b:.2f}x" for a, b in zip(rows["rlkit"].rates, rows["sb3"].rates)) + ")")
+    return out
 
 
 def go2_throughput(**kwargs: Any) -> dict[str, Any]:

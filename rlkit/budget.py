@@ -60,6 +60,19 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2),
                  "diagnostic_steps": 150_000, "cheetah_steps": 1_000_000, "eval_episodes": 10},
     },
+    "04_ddpg": {
+        # train_*: the graded TD3 check (Pendulum-v1, each seed stops once an evaluation reaches -200; the
+        # reference functions get there in 6k-8k steps); demo_*: the notebook's own TD3 and DDPG runs of the
+        # overestimation section (none while grading: the grader trains train_seeds itself); eval_episodes: per
+        # evaluation in those runs (the preset's 10 in full); bias_episodes: eval episodes the critic's
+        # estimates are measured on
+        "smoke": {"train_steps": 1_500, "train_seeds": (0,), "demo_seeds": (0,), "demo_steps": 1_500,
+                  "eval_episodes": 2, "bias_episodes": 1},
+        "grade": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (), "demo_steps": 0,
+                  "eval_episodes": 1, "bias_episodes": 1},
+        "full": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2), "demo_steps": 20_000,
+                 "eval_episodes": 10, "bias_episodes": 5},
+    },
     "08_reward_design_hammer": {
         # train_*: the graded PPO check on the student's terms and weights (rlkit/Hammer-v0 preset; success is
         # measured by the grader); demo_*: the notebook's good-vs-bad runs (none while grading: the grader

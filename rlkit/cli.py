@@ -13,6 +13,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from rlkit.trainers import TRAINERS
+
 
 def _reference_answers(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
     """``func`` run with the switch on: what it trains or evaluates without a function takes the answer key's."""
@@ -156,10 +158,11 @@ def _parse_sets(items: list[str]) -> dict[str, object]:
 
 
 def _curves(args: argparse.Namespace) -> int:
-    from rlkit.onpolicy.curves import make_curves
+    from rlkit.curves import make_curves
 
     try:
-        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, **_parse_sets(args.set))
+        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant,
+                    **_parse_sets(args.set))
     except (KeyError, TypeError) as exc:
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
@@ -174,6 +177,8 @@ def _bench(args: argparse.Namespace) -> int:
 
         bench.ppo_vs_sb3(args.env_id or "HalfCheetah-v5", steps=args.steps or 100_000, rounds=args.rounds,
                          config=preset("ppo", args.env_id or "HalfCheetah-v5"))
+    if args.what == "ddpg-vs-sb3":
+        bench.ddpg_vs_sb3(updates=args.steps or 1_000, rounds=args.rounds, threads=args.threads)
     if args.what == "go2":
         bench.go2_throughput(num_envs=args.num_envs, steps=args.steps or 51_200, rounds=args.rounds)
     if args.what == "go2-ppo":
@@ -248,19 +253,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_reference_answers(_course_reference))
 
     p = sub.add_parser("curves", help="train a preset over seeds and write its reference curve to data/")
-    p.add_argument("algo", choices=("vpg", "ppo"))
-    p.add_argument("env_id", help="e.g. HalfCheetah-v5 (see rlkit.onpolicy.presets)")
+    p.add_argument("algo", choices=sorted(TRAINERS))
+    p.add_argument("env_id", help="e.g. HalfCheetah-v5 (see rlkit.onpolicy.presets, rlkit.offpolicy.presets)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("-j", "--jobs", type=int, default=1, help="seeds trained in parallel processes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    p.add_argument("--variant", default=None, help="a name for a run with --set overrides (an ablation's arm): "
+                   "written to curves/ALGO-VARIANT_ENV.csv instead of the preset's curve")
     p.set_defaults(func=_reference_answers(_curves))
 
     p = sub.add_parser("bench", help="throughput benchmarks, printed as ratios within one run")
-    p.add_argument("what", choices=("ppo-vs-sb3", "go2", "go2-ppo"))
+    p.add_argument("what", choices=("ppo-vs-sb3", "ddpg-vs-sb3", "go2", "go2-ppo"))
     p.add_argument("--env-id", default=None, help="ppo-vs-sb3: default HalfCheetah-v5")
     p.add_argument("--num-envs", type=int, default=256, help="go2: robots stepped together")
     p.add_argument("--steps", type=int, default=None, help="env steps per round and contender "
-                   "(default 100,000; go2: 51,200 per variant; go2-ppo: 307,200)")
+                   "(default 100,000; go2: 51,200 per variant; go2-ppo: 307,200; ddpg-vs-sb3: gradient steps, "
+                   "default 1,000)")
+    p.add_argument("--threads", type=int, default=1, help="ddpg-vs-sb3: torch threads of both contenders")
     p.add_argument("--rounds", type=int, default=3, help="alternating rounds (medians are reported)")
     p.set_defaults(func=_reference_answers(_bench))
 

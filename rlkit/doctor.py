@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-SUPPORTED_PYTHON = ((3, 10), (3, 13))
+SUPPORTED_PYTHON = ((3, 11), (3, 13))  # as bootstrap.py; minari 0.5.4 needs 3.11
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "dm_control", "matplotlib", "jupyterlab")
 LOCK_FILE = Path(__file__).resolve().parents[1] / "requirements.lock"
 CHECK_NAMES = ("python", *PACKAGES, "mujoco physics", "offscreen rendering", "torch threads", "cpu count")

@@ -30,9 +30,9 @@ from rlkit.atomic import atomic_open
 from rlkit.envs.go2 import Go2Config, ObservationFn, RewardParams, go2_config
 from rlkit.envs.go2_eval import Go2EvalResult, batch_policy, evaluate_go2
 from rlkit.envs.go2_rewards import REWARD_PRESETS, TERM_NAMES, reward_weights
+from rlkit.export import export_policy
 from rlkit.nets import build_from_spec
 from rlkit.normalizer import RunningMeanStd
-from rlkit.onpolicy.export import export_policy
 from rlkit.onpolicy.ppo import PPOConfig, PPOResult, train_ppo
 
 __all__ = [

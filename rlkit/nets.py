@@ -55,16 +55,24 @@ def mlp(
     sizes: Sequence[int],
     activation: str | type[nn.Module] = nn.Tanh,
     output_activation: str | type[nn.Module] = nn.Identity,
+    inplace: bool = False,
 ) -> nn.Sequential:
-    """Stack ``Linear`` layers ``sizes[0] -> ... -> sizes[-1]`` with ``activation`` between them."""
+    """Stack ``Linear`` layers ``sizes[0] -> ... -> sizes[-1]`` with ``activation`` between them.
+
+    ``inplace``: a hidden ReLU overwrites the output of the Linear before it (nothing else holds that tensor,
+    and ReLU's backward needs only its result), saving an allocation and a pass over memory per layer; the
+    DDPG/TD3 nets use it (measured with ``rlkit bench ddpg-vs-sb3``). Other activations are left as they are.
+    """
     if len(sizes) < 2:
         raise ValueError(f"mlp needs at least an input and an output size, got sizes={list(sizes)}")
     hidden_act = ACTIVATIONS[_activation_name(activation)]
     out_act = ACTIVATIONS[_activation_name(output_activation)]
     layers: list[nn.Module] = []
     for j in range(len(sizes) - 1):
-        act = hidden_act if j < len(sizes) - 2 else out_act
-        layers += [nn.Linear(int(sizes[j]), int(sizes[j + 1])), act()]
+        hidden = j < len(sizes) - 2
+        act = hidden_act if hidden else out_act
+        layers += [nn.Linear(int(sizes[j]), int(sizes[j + 1])),
+                   act(inplace=True) if inplace and hidden and act is nn.ReLU else act()]
     return nn.Sequential(*layers)
 
 
@@ -226,7 +234,7 @@ class QCritic(nn.Module):
             "hidden": [int(h) for h in hidden],
             "activation": act_name,
         }
-        self.q_net = mlp([obs_dim + act_dim, *hidden, 1], act_name)
+        self.q_net = mlp([obs_dim + act_dim, *hidden, 1], act_name, inplace=True)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """Q(s, a) for a batch, shape ``(batch,)``."""
@@ -258,7 +266,7 @@ class DeterministicActor(nn.Module):
             "act_limit": limit,
             "activation": act_name,
         }
-        self.mu_net = mlp([obs_dim, *hidden, act_dim], act_name, output_activation=nn.Tanh)
+        self.mu_net = mlp([obs_dim, *hidden, act_dim], act_name, output_activation=nn.Tanh, inplace=True)
         # Not persistent: the limit comes from the spec, so state_dicts stay interchangeable across limits.
         self.register_buffer("act_limit", torch.as_tensor(limit, dtype=torch.float32), persistent=False)
 

@@ -35,6 +35,7 @@ __all__ = [
     "SWITCH",
     "answer_key_available",
     "from_answer_key",
+    "missing_functions_message",
     "reference_answers_on",
     "resolve",
     "use_reference_answers",
@@ -154,6 +155,17 @@ def resolve(
         for name in (*missing, *asked):
             out[name] = getattr(reference, (reference_names or {}).get(name, name))
     return {name: out[name] for name in names}
+
+
+def missing_functions_message(trainer: str, notebook: Mapping[str, str]) -> Callable[[list[str]], str]:
+    """The ``explain`` of :func:`resolve` for a trainer: each missing function with the notebook it is written in
+    (``notebook`` maps a function's name to it)."""
+
+    def explain(missing: list[str]) -> str:
+        wanted = ", ".join(f"{name}=<your function from {notebook.get(name, 'the notebook')}>" for name in missing)
+        return f"{trainer} needs the functions you write in the notebook; pass {wanted}"
+
+    return explain
 
 
 def _is_reference(value: Any) -> bool:

@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from rlkit.bench import go2_training, ppo_vs_sb3, raw_env_rate
+from rlkit.bench import ddpg_update_flops, ddpg_vs_sb3, go2_training, ppo_vs_sb3, raw_env_rate
+from rlkit.offpolicy.ddpg import DDPGConfig, TD3Config
 from rlkit.onpolicy.presets import preset
 
 # These tests exercise the shared env and trainer code in the instructor's install: what they leave out comes
@@ -29,9 +30,40 @@ def test_ppo_vs_sb3_alternates_rounds_and_reports_the_ratio_of_medians():
     assert any("rlkit / SB3 =" in line for line in lines) and any("round 2" in line for line in lines)
 
 
+def test_ddpg_update_flops_is_the_hand_count():
+    # obs 3, act 1, one hidden layer of 4, batch 2: a forward costs 2 * B * sum(in * out) per linear layer
+    actor = 2 * 2 * (3 * 4 + 4 * 1)  # 64: 3 -> 4 -> 1
+    critic = 2 * 2 * ((3 + 1) * 4 + 4 * 1)  # 80: [s, a] -> 4 -> 1
+    td3 = TD3Config(hidden=(4,), batch_size=2)  # twin critics, policy delay 2
+    # target: mu' and both Q'; both critics forward + backward (3x); actor loss through actor and Q1 every 2nd step
+    assert ddpg_update_flops(td3, 3, 1) == actor + 2 * critic + 3 * 2 * critic + 3 * (actor + critic) / 2 == 920
+    ddpg = DDPGConfig(hidden=(4,), batch_size=2)  # one critic, the actor every step
+    assert ddpg_update_flops(ddpg, 3, 1) == actor + critic + 3 * critic + 3 * (actor + critic) == 816
+    assert ddpg_update_flops(TD3Config(), 17, 6) == 440_074_240  # the bench's 256x256 HalfCheetah update
+
+
+@pytest.mark.parametrize("config", [TD3Config(hidden=(8, 8), batch_size=16), DDPGConfig(hidden=(8,), batch_size=8)])
+def test_ddpg_vs_sb3_alternates_rounds_and_reports_rates_flops_and_the_ratio(config):
+    lines: list[str] = []
+    out = ddpg_vs_sb3(updates=4, rounds=2, config=config, replay_size=64, log=lines.append)
+    flops = ddpg_update_flops(config, 17, 6)
+    assert out["flops_per_update"] == flops and len(out["matmul"]["rates"]) == 2
+    for key in ("rlkit", "sb3"):
+        row = out[key]
+        assert len(row["rates"]) == 2 and all(math.isfinite(r) and r > 0 for r in row["rates"])
+        assert row["gflops"] == pytest.approx(row["median"] * flops / 1e9)
+        assert row["share_of_matmul"] == pytest.approx(row["gflops"] / out["matmul"]["median"])
+    assert out["ratio"] == out["rlkit"]["median"] / out["sb3"]["median"] > 0
+    assert any("rlkit / SB3 =" in line for line in lines) and any("round 2" in line for line in lines)
+    assert any(line.startswith(f"SB3 {out['algo']}") for line in lines)
+
+
+def test_ddpg_vs_sb3_needs_one_learning_rate():
+    with pytest.raises(ValueError, match="SB3 takes one learning rate"):
+        ddpg_vs_sb3(updates=2, rounds=1, config=TD3Config(actor_lr=1e-3), log=lambda line: None)
+
+
 def test_go2_training_bench_reports_training_against_the_raw_rate():
-
-
     lines: list[str] = []
     out = go2_training(steps=256 * 24 * 2, rounds=1, log=lines.append)
     assert 0 < out["train_steps_per_s"] < out["raw_steps_per_s"]  # training includes the env, so it is slower

@@ -351,7 +351,7 @@ def test_hammer_eval_fn_reports_success_and_terms_that_add_up_to_the_return():
 
 
 def test_reference_curves_of_the_hammer_carry_success_and_terms():
-    from rlkit.onpolicy.curves import curve_name, task_eval_fn
+    from rlkit.curves import curve_name, task_eval_fn
 
     assert curve_name("ppo", "rlkit/Hammer-v0") == "curves/ppo_rlkit-Hammer-v0.csv"
     assert curve_name("ppo", "HalfCheetah-v5") == "curves/ppo_HalfCheetah-v5.csv"  # unchanged

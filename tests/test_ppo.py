@@ -299,7 +299,7 @@ def test_a_curriculum_stage_goes_on_from_a_finished_runs_final_checkpoint(refere
 
 def test_export_round_trip_rebuilds_the_same_policy_without_the_trainer(reference_answers):
     from rlkit.course.serialize import decode, encode
-    from rlkit.onpolicy.export import policy_from_export
+    from rlkit.export import policy_from_export
 
     cfg = PPOConfig(num_envs=2, num_steps=64, total_steps=256, eval_every=None, eval_episodes=2)
     result = train_ppo("InvertedPendulum-v5", cfg, progress=False)
@@ -327,8 +327,8 @@ def test_presets_return_fresh_configs_and_name_unknown_pairs():
 
 
 def test_curves_writes_a_registered_csv_with_provenance(reference_answers, tmp_path, monkeypatch):
+    from rlkit.curves import make_curves
     from rlkit.data import load_curve, manifest
-    from rlkit.onpolicy.curves import make_curves
 
     monkeypatch.setenv("RLKIT_DATA", str(tmp_path))
     name = make_curves("vpg", "CartPole-v1", [0, 1], log=lambda *_: None, total_steps=4000, eval_every=2000,

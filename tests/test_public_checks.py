@@ -136,6 +136,8 @@ REFUSED = "this is the reference implementation from rlkit.answer_key, not yours
 @pytest.mark.parametrize(("assignment", "exercise", "imports"), [
     ("03_ppo", "ex1_clipped_surrogate", "from rlkit.answer_key.pg_math import clipped_surrogate_loss"),
     ("03_ppo", "ex3_truncation_bug", "from rlkit.answer_key.pg_math import gae_targets as advantages_and_returns"),
+    ("04_ddpg", "ex1_critic_target", "from rlkit.answer_key.dpg_math import critic_target"),
+    ("04_ddpg", "ex5_td3", "from rlkit.answer_key.dpg_math import smoothed_target_action"),
     (GO2, "ex2_observation", "from rlkit.answer_key.go2 import observation"),
     (GO2, "ex4_gait_terms", "from rlkit.answer_key.go2 import foot_clearance"),
     ("08_reward_design_hammer", "ex1_progress_terms", "from rlkit.answer_key.hammer_rewards import lift_reward"),
@@ -188,6 +190,7 @@ def test_go2_training_self_check_passes_and_prints_its_score(student_edition, ca
 # (assignment, exercise, variable, a wrong answer to q1 that is one of its allowed choices)
 FORM_CHECKS = [("01_spinning_up_concepts", "ex7_taxonomy", "ANSWERS", "model-based"),
                ("03_ppo", "ex5_diagnoses", "DIAGNOSES", "healthy"),
+               ("04_ddpg", "ex7_concepts", "CONCEPTS", "reward-only"),
                ("08_reward_design_hammer", "ex6_hacking", "HACKING", "align"),
                (GO2, "ex6_hacking", "HACKING", "healthy")]
 

@@ -325,8 +325,8 @@ def policy_fingerprint(value: Any) -> int:
 
 
 def exported_policy(value: Any, producer: str = "the training function") -> tuple[Any, dict[str, list[float]] | None]:
-    """``(policy, curve)`` from an :func:`rlkit.onpolicy.export.export_policy` dict that crossed from a kernel."""
-    from rlkit.onpolicy.export import policy_from_export
+    """``(policy, curve)`` from an :func:`rlkit.export.export_policy` dict that crossed from a kernel."""
+    from rlkit.export import policy_from_export
 
     if not isinstance(value, dict) or is_opaque(value):
         raise TypeError(f"{producer} must return the trainer's result .export() (a dict), got {describe(value, 60)}")

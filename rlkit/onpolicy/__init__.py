@@ -14,7 +14,7 @@ _EXPORTS = {
     "PPOConfig": "ppo", "PPOResult": "ppo", "train_ppo": "ppo",
     "VPGConfig": "vpg", "VPGResult": "vpg", "train_vpg": "vpg",
     "OnPolicyResult": "rollout", "TrainingRun": "rollout", "collect_rollout": "rollout",
-    "RolloutBuffer": "rollout", "export_policy": "export", "policy_from_export": "export",
+    "RolloutBuffer": "rollout", "export_policy": "rlkit.export", "policy_from_export": "rlkit.export",
     "next_state_values": "values", "explained_variance": "values",
 }
 __all__ = sorted(_EXPORTS)
@@ -23,5 +23,6 @@ __all__ = sorted(_EXPORTS)
 def __getattr__(name: str) -> Any:
     """Lazy exports (PEP 562): ``from rlkit.onpolicy import train_ppo`` imports torch only then."""
     if name in _EXPORTS:
-        return getattr(importlib.import_module(f"rlkit.onpolicy.{_EXPORTS[name]}"), name)
+        module = _EXPORTS[name]
+        return getattr(importlib.import_module(module if "." in module else f"rlkit.onpolicy.{module}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

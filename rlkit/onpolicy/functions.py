@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from rlkit.resolve import resolve
+from rlkit.resolve import missing_functions_message, resolve
 
 __all__ = ["resolve_functions"]
 
@@ -30,11 +30,8 @@ def resolve_functions(trainer: str, **functions: Callable[..., Any] | None) -> d
     """The functions by name: each given one, the reference where it is ``"reference"`` or left out with the
     switch on (:mod:`rlkit.resolve`); a clear TypeError for one left out otherwise."""
 
-    def explain(missing: list[str]) -> str:
-        wanted = ", ".join(f"{name}=<your function from {NOTEBOOK.get(name, 'the notebook')}>" for name in missing)
-        return f"{trainer} needs the functions you write in the notebook; pass {wanted}"
-
-    return resolve(functions, functions, REFERENCE_MODULE, trainer, reference_names=REFERENCE_NAME, explain=explain)
+    return resolve(functions, functions, REFERENCE_MODULE, trainer, reference_names=REFERENCE_NAME,
+                   explain=missing_functions_message(trainer, NOTEBOOK))
 
 
 def checked_targets(out: Any, shape: tuple[int, ...], name: str = "advantages_and_returns") -> tuple[Any, Any]:

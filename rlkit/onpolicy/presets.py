@@ -51,9 +51,7 @@ PRESETS: dict[tuple[str, str], Any] = {
 
 
 def preset(algo: str, env_id: str, **overrides: Any) -> Any:
-    """A copy of the preset config for ``algo`` ('vpg' or 'ppo') on ``env_id``, with ``overrides`` applied."""
-    key = (algo.lower(), env_id)
-    if key not in PRESETS:
-        known = ", ".join(f"{a}/{e}" for a, e in sorted(PRESETS))
-        raise KeyError(f"no preset for {algo}/{env_id}; known: {known}. Build a VPGConfig or PPOConfig instead.")
-    return replace(PRESETS[key], **overrides)
+    """A copy of the preset config for ``algo`` on ``env_id`` (see :func:`rlkit.trainers.preset`)."""
+    from rlkit.trainers import preset as _preset
+
+    return _preset(algo, env_id, **overrides)

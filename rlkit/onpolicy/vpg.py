@@ -29,6 +29,7 @@ from rlkit.normalizer import RewardScaler, RunningMeanStd
 from rlkit.onpolicy.functions import checked_targets, resolve_functions
 from rlkit.onpolicy.rollout import OnPolicyResult, TrainingRun, make_actor_critic, make_buffer, torch_settings
 from rlkit.onpolicy.values import explained_variance
+from rlkit.run import RunConfig
 
 __all__ = ["VPGConfig", "VPGResult", "train_vpg"]
 
@@ -36,7 +37,7 @@ VPGResult = OnPolicyResult
 
 
 @dataclass
-class VPGConfig:
+class VPGConfig(RunConfig):
     """VPG hyperparameters; defaults are tuned for CartPole-v1 on a laptop CPU (see tests/test_vpg.py)."""
 
     num_envs: int = 8  # parallel envs in one synchronous vector env
@@ -57,17 +58,8 @@ class VPGConfig:
     activation: str = "Tanh"  # activation between layers (a name in rlkit.nets.ACTIVATIONS)
     log_std_init: float = -0.5  # initial log std of the Gaussian policy (continuous actions only)
     eval_every: int | None = 20_000  # env steps between evaluations (None: only at the end)
-    eval_episodes: int = 10  # episodes per evaluation (seeds rlkit.evaluation.EVAL_SEEDS)
-    stop_at_return: float | None = None  # stop once an evaluation's mean return reaches this
-    # stop once an evaluation's eval_fn measure passes a bar: (name, ">=" or "<=", value), e.g. the grader's
-    # early stop ("success_rate", ">=", 0.8)
-    stop_at_metric: tuple[str, str, float] | None = None
-    # hand back the policy of the best evaluation, not the last: (name, "max" or "min") of an eval_fn measure
-    # or "eval_return" (kept in memory: a resumed run keeps only what it evaluates after the resume)
-    keep_best_metric: tuple[str, str] | None = None
-    checkpoint_every: int = 100_000  # env steps between checkpoints (when a checkpoint_dir is given)
-    torch_threads: int | None = 1  # torch threads while training (None: leave the setting alone)
-    seed: int = 0  # seeds torch, numpy, python and the envs (env i gets seed + i)
+    # eval_episodes, stop_at_return, stop_at_metric, keep_best_metric, checkpoint_every, torch_threads, seed:
+    # see rlkit.run.RunConfig
 
     @property
     def batch_size(self) -> int:

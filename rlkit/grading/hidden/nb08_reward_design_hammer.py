@@ -160,7 +160,7 @@ N_EVAL = 10
 
 def _to_policy(value: Any) -> tuple[Any, dict[str, list[float]] | None]:
     """The exported policy and its success-rate curve (the training history's ``success_rate``)."""
-    from rlkit.onpolicy.export import policy_from_export
+    from rlkit.export import policy_from_export
 
     if not isinstance(value, dict) or not {"spec", "state_dict"} <= set(value):
         raise TypeError("training must return the trainer's export")

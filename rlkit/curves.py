@@ -1,4 +1,5 @@
-"""Reference learning curves: train a preset over seeds and write eval return vs env steps and wall time to data/.
+"""Reference learning curves: train a preset of any trainer (:mod:`rlkit.trainers`) over seeds and write eval
+return vs env steps and wall time to data/.
 
 ``rlkit curves ppo HalfCheetah-v5 --seeds 0 1 2 -j 2`` trains each seed in its own process (one torch thread
 each), then writes ``data/curves/ppo_HalfCheetah-v5.csv`` (seed, env_steps, wall_s, eval_return, eval_std) and
@@ -12,6 +13,7 @@ per-episode sum, raw (``term_<name>``) and weighted (``return_<name>``), at ever
 from __future__ import annotations
 
 import multiprocessing as mp
+import re
 import statistics
 import sys
 from dataclasses import asdict
@@ -22,9 +24,13 @@ __all__ = ["curve_name", "make_curves", "task_eval_fn", "train_seed"]
 _HISTORY = ("env_steps", "wall_time", "eval_return", "eval_std")
 
 
-def curve_name(algo: str, env_id: str) -> str:
-    """Where the reference curve of ``algo`` on ``env_id`` lives under data/ (a namespace's "/" becomes "-")."""
-    return f"curves/{algo.lower()}_{env_id.replace('/', '-')}.csv"
+def curve_name(algo: str, env_id: str, variant: str | None = None) -> str:
+    """Where the reference curve of ``algo`` (or its ``variant``, an ablation's arm) on ``env_id`` lives under
+    data/ (a namespace's "/" becomes "-")."""
+    if variant is not None and not re.fullmatch(r"[a-z0-9][a-z0-9.+-]*", variant):
+        raise ValueError(f"variant {variant!r}: use lower-case letters, digits, '.', '+' and '-' (e.g. 'no-nstep')")
+    label = algo.lower() if variant is None else f"{algo.lower()}-{variant}"
+    return f"curves/{label}_{env_id.replace('/', '-')}.csv"
 
 
 def task_eval_fn(env_id: str) -> Any:
@@ -43,24 +49,21 @@ def task_eval_fn(env_id: str) -> Any:
 
 
 def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
-    """Train one seed of the preset; return its curve and summary (runs in a worker process)."""
-    from rlkit.onpolicy.ppo import train_ppo
-    from rlkit.onpolicy.presets import preset
-    from rlkit.onpolicy.vpg import train_vpg
+    """Train one seed of the preset with the trainer the registry names; return its curve and summary (runs in a
+    worker process)."""
+    from rlkit.trainers import get_trainer, preset
 
+    trainer = get_trainer(algo)
     cfg = preset(algo, env_id, seed=seed, **overrides)
-    eval_fn = task_eval_fn(env_id) if algo.lower() == "ppo" else None
-    if eval_fn is not None:
-        result = train_ppo(env_id, cfg, progress=False, eval_fn=eval_fn)
-    else:
-        train = train_ppo if algo.lower() == "ppo" else train_vpg
-        result = train(env_id, cfg, progress=False)
+    eval_fn = task_eval_fn(env_id) if trainer.takes_eval_fn else None
+    kwargs = {"eval_fn": eval_fn} if eval_fn is not None else {}
+    result = trainer.train(env_id, cfg, progress=False, **kwargs)
     return {"seed": seed, "history": result.history, "steps_per_s": result.steps_per_s,
             "wall_time": result.wall_time, "final": result.final_eval.mean, "config": asdict(cfg)}
 
 
 def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: Any = print,
-                **overrides: Any) -> str:
+                variant: str | None = None, **overrides: Any) -> str:
     """Train ``seeds`` (``jobs`` at a time) and write the reference curve; returns its data/ name."""
     from rlkit.data import write_curve
 
@@ -91,9 +94,10 @@ def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: An
         notes += (f"; final success rate per seed { {r['seed']: r['history']['success_rate'][-1] for r in runs} }, "
                   f"first eval step with success >= 0.8 per seed "
                   f"{ {r['seed']: _first_at(r['history'], 'success_rate', 0.8) for r in runs} }")
-    name = curve_name(algo, env_id)
+    name = curve_name(algo, env_id, variant)
     command = " ".join(["rlkit curves", algo, env_id, "--seeds", *map(str, seeds), "-j", str(jobs),
-                        *[f"--set {k}={v}" for k, v in overrides.items()]])
+                        *[f"--set {k}={v}" for k, v in overrides.items()],
+                        *([f"--variant {variant}"] if variant else [])])
     write_curve(name, rows, {"command": command, "seeds": list(seeds), "config": config, "notes": notes})
     log(f"wrote data/{name}")
     return name

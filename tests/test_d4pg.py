@@ -1,0 +1,42 @@
+"""D4PG on the shared off-policy loop: the categorical critic's bad input, and a learning signal over seeds."""
+
+from __future__ import annotations
+
+import pytest
+
+from rlkit.offpolicy.d4pg import D4PGConfig, train_d4pg
+from rlkit.trainers import get_trainer, preset
+
+TINY = {"hidden": (16, 16), "batch_size": 32, "learning_starts": 64, "eval_every": 100, "eval_episodes": 1,
+        "buffer_size": 5_000, "total_steps": 100}
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"v_min": 10.0, "v_max": -10.0}, r"v_min \(10.0\) must be below v_max \(-10.0\).*support_bounds"),
+    ({"num_atoms": 1}, r"num_atoms must be a whole number >= 2, got 1; D4PG and C51 use 51"),
+    ({"n_step": 500}, r"n_step=500 is longer than an episode of Pendulum-v1 \(200 steps\)"),
+])
+def test_bad_supports_and_windows_are_clear_errors(reference_answers, overrides, message):
+    with pytest.raises(ValueError, match=message):
+        train_d4pg("Pendulum-v1", D4PGConfig(**{**TINY, **overrides}), progress=False)
+
+
+def test_a_per_batch_mean_loss_is_caught(reference_answers):
+    from rlkit.answer_key.dpg_math import categorical_critic_loss
+
+    def mean_loss(logits, target):
+        return categorical_critic_loss(logits, target).mean()  # the batch mean: PER needs one loss per sample
+
+    with pytest.raises(ValueError, match=r"one loss per sample, shape \(32,\), got \(\).*sum over atoms"):
+        train_d4pg("Pendulum-v1", D4PGConfig(**TINY), categorical_critic_loss=mean_loss, progress=False)
+
+
+def test_d4pg_learns_pendulum_over_seeds(reference_answers):
+    """A learning signal over seeds: from about -1200 (random) to better than -400 within 5k steps on both
+    (measured: seed 0 about -100 at 4k steps with the preset's n = 5 and 51 atoms on [-850, 0])."""
+    runs = []
+    for seed in (0, 1):
+        cfg = preset("d4pg", "Pendulum-v1", total_steps=5_000, eval_every=5_000, eval_episodes=5, seed=seed)
+        history = get_trainer("d4pg").train("Pendulum-v1", cfg, progress=False).history["eval_return"]
+        runs.append((history[0], history[-1]))
+    assert all(start < -900 and final > -400 for start, final in runs), runs
