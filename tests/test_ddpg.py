@@ -157,7 +157,7 @@ def test_the_fast_update_is_the_plain_one(reference_answers, monkeypatch, config
     runs = {}
     for name, agent in (("fast", fast), ("plain", plain)):
         if name == "plain":
-            monkeypatch.setattr(ddpg_module, "_frozen", lambda params: contextlib.nullcontext())
+            monkeypatch.setattr(ddpg_module, "frozen_parameters", lambda params: contextlib.nullcontext())
         torch.manual_seed(1)  # the same target-smoothing noise
         runs[name] = [agent.update(b) for b in batches]
     assert [s["critic_loss"] for s in runs["fast"]] == [s["critic_loss"] for s in runs["plain"]]

@@ -31,7 +31,7 @@ from torch import nn
 from rlkit.logger import Logger
 from rlkit.nets import mlp
 from rlkit.normalizer import RunningMeanStd
-from rlkit.offpolicy.ddpg import DDPGAgent, DDPGConfig, _frozen, ddpg_functions
+from rlkit.offpolicy.ddpg import DDPGAgent, DDPGConfig, ddpg_functions, frozen_parameters, target_copy
 from rlkit.offpolicy.functions import checked_target, resolve_functions
 from rlkit.offpolicy.loop import OffPolicyRun, train_off_policy
 from rlkit.offpolicy.replay import ReplayBatch
@@ -123,7 +123,7 @@ class D4PGAgent(DDPGAgent):
         self.support = categorical_support(cfg.v_min, cfg.v_max, cfg.num_atoms)
         act_dim = int(low.numel())
         self.critic = CategoricalQCritic(obs_dim, act_dim, cfg.hidden, cfg.num_atoms, cfg.activation)
-        self.critic_target = _frozen_copy(self.critic)
+        self.critic_target = target_copy(self.critic)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.expected_q = ExpectedQ(self.critic, self.support)
 
@@ -149,7 +149,7 @@ class D4PGAgent(DDPGAgent):
         self.counters.updates += 1
         stats: dict[str, Any] = {"critic_loss": critic_loss.item(), "priorities": per_sample.detach().numpy()}
         if self.counters.updates % cfg.policy_delay == 0:
-            with _frozen(self.critic.parameters()):  # only dQ/da is needed, not the critic's weight gradients
+            with frozen_parameters(self.critic.parameters()):  # only dQ/da is needed, not the critic's weight gradients
                 loss = fns["actor_loss"](self.actor, self.expected_q, batch.obs)  # -E[sum_i p_i(s, mu(s)) z_i]
             self.actor_optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -159,15 +159,6 @@ class D4PGAgent(DDPGAgent):
             stats["actor_loss"] = loss.item()
             stats["q_mean"] = -loss.item()
         return stats
-
-
-def _frozen_copy(net: nn.Module) -> nn.Module:
-    import copy
-
-    target = copy.deepcopy(net)  # theta' <- theta
-    for p in target.parameters():
-        p.requires_grad_(False)
-    return target
 
 
 def d4pg_functions(cfg: D4PGConfig, **given: Callable[..., Any] | None) -> dict[str, Callable[..., Any]]:

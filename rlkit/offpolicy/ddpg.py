@@ -43,7 +43,8 @@ from rlkit.offpolicy.loop import OffPolicyConfig, OffPolicyRun, train_off_policy
 from rlkit.offpolicy.replay import ReplayBatch
 from rlkit.run import RunResult, torch_settings
 
-__all__ = ["DDPGAgent", "DDPGConfig", "TD3Config", "ddpg_functions", "train_ddpg", "train_td3"]
+__all__ = ["DDPGAgent", "DDPGConfig", "TD3Config", "ddpg_functions", "frozen_parameters", "target_copy",
+           "train_ddpg", "train_td3"]
 
 OffPolicyResult = RunResult
 
@@ -100,8 +101,16 @@ class _Counters:
         self.updates = int(state["updates"])
 
 
+def target_copy(net: nn.Module) -> nn.Module:
+    """A target net: a copy of ``net`` (theta' <- theta) whose parameters take no gradient (Polyak moves them)."""
+    target = copy.deepcopy(net)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    return target
+
+
 @contextlib.contextmanager
-def _frozen(parameters: Iterable[nn.Parameter]) -> Iterator[None]:
+def frozen_parameters(parameters: Iterable[nn.Parameter]) -> Iterator[None]:
     """``parameters`` without requires_grad inside the block (restored after), so a graph built there records no
     gradients for them: the actor loss's backward then skips the critic's weight gradients, which the actor
     step never uses (the critic's own step zeroes them anyway). The gradient reaching the actor is the same."""
@@ -140,9 +149,7 @@ class DDPGAgent:
         self.actor = DeterministicActor(obs_dim, act_dim, cfg.hidden, high.tolist(), cfg.activation)
         self.critic: nn.Module = (TwinQ(obs_dim, act_dim, cfg.hidden, cfg.activation) if cfg.twin_critics
                                   else QCritic(obs_dim, act_dim, cfg.hidden, cfg.activation))
-        self.actor_target, self.critic_target = copy.deepcopy(self.actor), copy.deepcopy(self.critic)  # theta' = theta
-        for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
-            p.requires_grad_(False)
+        self.actor_target, self.critic_target = target_copy(self.actor), target_copy(self.critic)
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)  # both Qs
         self.counters = _Counters()
@@ -191,7 +198,7 @@ class DDPGAgent:
                                  "priorities": (q1.detach() - y).abs().numpy()}
         if self.counters.updates % cfg.policy_delay == 0:  # TD3: the actor and the targets move every d steps
             q = self.critic.q1 if cfg.twin_critics else self.critic
-            with _frozen(self.critic.parameters()):  # only dQ/da is needed: no critic weight gradients to compute
+            with frozen_parameters(self.critic.parameters()):  # only dQ/da is needed, not the weight gradients
                 loss = fns["actor_loss"](self.actor, q, batch.obs)  # -Q(s, mu(s)).mean()
             if not isinstance(loss, torch.Tensor) or loss.ndim != 0 or not loss.requires_grad:
                 raise TypeError("actor_loss must return a scalar tensor that depends on the actor (-Q(s, mu(s)).mean()"
