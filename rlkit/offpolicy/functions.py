@@ -29,12 +29,16 @@ NOTEBOOK = {  # where a student writes each function
     "projected_distribution": "05_d4pg",
     "categorical_critic_loss": "05_d4pg",
 }
-_SHARED = ("noisy_action", "polyak_update", "actor_loss")
-TRAINER_FUNCTIONS: dict[str, tuple[str, ...]] = {  # what a trainer needs when the caller names no function
-    "train_ddpg": ("critic_target", *_SHARED),
-    "train_td3": ("td3_target", "smoothed_target_action", *_SHARED),
-    "train_d4pg": ("projected_distribution", "categorical_critic_loss", *_SHARED),
-}
+
+
+def _trainer_functions() -> dict[str, tuple[str, ...]]:
+    """What each off-policy trainer needs when the caller names no function: the registry's lists."""
+    from rlkit.trainers import TRAINERS
+
+    return {f"train_{t.name}": t.functions for t in TRAINERS.values() if t.family == "offpolicy"}
+
+
+TRAINER_FUNCTIONS: dict[str, tuple[str, ...]] = _trainer_functions()
 
 
 def resolve_functions(trainer: str, **functions: Callable[..., Any] | None) -> dict[str, Callable[..., Any]]:

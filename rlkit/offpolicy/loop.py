@@ -101,9 +101,9 @@ class OffPolicyRun(Run):
         obs_space = self.envs.single_observation_space
         if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
             raise ValueError(f"off-policy trainers need flat Box observations, got {obs_space}")
-        self.low, self.high = action_bounds(self.envs.single_action_space)
-        if not np.allclose(self.low, -self.high):
-            raise ValueError(f"the action box [{self.low}, {self.high}] is not centred on 0; rlkit's tanh actor "
+        low, high = action_bounds(self.envs.single_action_space)
+        if not np.allclose(low, -high):
+            raise ValueError(f"the action box [{low}, {high}] is not centred on 0; rlkit's tanh actor "
                              "outputs [-limit, limit] (rescale the env's actions, e.g. gymnasium's RescaleAction)")
         limit = getattr(getattr(self.eval_env, "spec", None), "max_episode_steps", None)
         if limit is not None and cfg.n_step > limit:
@@ -111,15 +111,15 @@ class OffPolicyRun(Run):
                              f"({limit} steps): every transition would be cut short; take n_step <= {limit} "
                              "(D4PG uses 5)")
         if cfg.prioritized:
-            replay: ReplayBuffer = PrioritizedReplayBuffer(cfg.buffer_size, obs_space.shape, self.low.shape,
+            replay: ReplayBuffer = PrioritizedReplayBuffer(cfg.buffer_size, obs_space.shape, low.shape,
                                                            alpha=cfg.per_alpha, beta=cfg.per_beta)
         else:
-            replay = ReplayBuffer(cfg.buffer_size, obs_space.shape, self.low.shape)
+            replay = ReplayBuffer(cfg.buffer_size, obs_space.shape, low.shape)
         self.setup_replay(replay, cfg.n_step, cfg.gamma)
         return int(obs_space.shape[0])
 
     def setup_replay(self, replay: ReplayBuffer, n_step: int, gamma: float) -> None:
-        """Use ``replay`` and an n-step adder over the run's envs."""
+        """Use ``replay`` and an n-step adder over the run's envs; the action bounds the collection checks."""
         self.replay = replay
         self.adder = NStepAdder(n_step, gamma, self.config.num_envs)
         self.low, self.high = action_bounds(self.envs.single_action_space)
