@@ -19,6 +19,7 @@ It prints updates/s of each, their ratio, and the update's achieved GFLOP/s (an 
 from __future__ import annotations
 
 import itertools
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -362,3 +363,51 @@ def go2_training(steps: int = 307_200, rounds: int = 2, commands: str = "forward
     log("  training time: " + ", ".join(f"{k} {v / total:.0%}" for k, v in split.items()))
     return {"train_steps_per_s": train, "raw_steps_per_s": raw, "rates": train_rates, "raw_rates": raw_rates,
             "time_split": {k: v / total for k, v in split.items()}}
+
+
+def actors_scaling(env_id: str = "Pendulum-v1", actor_counts: tuple[int, ...] = (1, 2, 3), seconds: float = 5.0,
+                   train_actors: tuple[int, ...] = (0, 1, 2), train_steps: int = 6_000, seed: int = 0,
+                   write: bool = True, log: Callable[[str], None] = print, **fns: Any) -> list[dict[str, Any]]:
+    """D4PG's parallel actors on this machine: collection alone with each of ``actor_counts`` actor processes
+    (env steps/s, a fixed 64x64 policy), then the D4PG preset for ``train_steps`` env steps with each of
+    ``train_actors`` (0: the learner steps its own env): wall time, env steps/s and the learner's updates/s
+    while updating. ``write``: the table goes to ``data/bench/actors_<env>.csv`` with its provenance (what
+    notebook 05 prints beside its own measurement). ``fns``: the student functions by name (left out: the
+    answer key's with the switch on, as ``rlkit bench`` sets)."""
+    from rlkit.data import write_curve
+    from rlkit.envs import make_env
+    from rlkit.nets import DeterministicActor
+    from rlkit.offpolicy import train_d4pg
+    from rlkit.offpolicy.actors import ActorSpec, measure_collection
+    from rlkit.offpolicy.functions import resolve_functions
+    from rlkit.offpolicy.loop import action_bounds
+    from rlkit.trainers import preset
+
+    noisy = resolve_functions("rlkit bench actors", noisy_action=fns.get("noisy_action"))["noisy_action"]
+    env = make_env(env_id)
+    low, high = action_bounds(env.action_space)
+    obs_dim = int(env.observation_space.shape[0])
+    env.close()
+    spec = ActorSpec(env_id, {}, 1, DeterministicActor(obs_dim, low.size, (64, 64), float(high.max())).spec, 0.1,
+                     low, high, noisy)
+    rows: list[dict[str, Any]] = []
+    log(f"actors: {env_id}, collection alone for {seconds:g} s per count, then D4PG's preset for {train_steps:,} "
+        f"env steps per count; {os.cpu_count()} CPUs")
+    for actors, rate in measure_collection(spec, actor_counts, seconds=seconds, seed=seed):
+        rows.append({"kind": "collection", "actors": actors, "steps_per_s": round(rate, 1), "wall_s": 0.0,
+                     "updates_per_s": 0.0, "final_eval": 0.0})
+        log(f"  collection alone, {actors} actor process(es): {rate:8.0f} env steps/s")
+    for actors in train_actors:
+        cfg = preset("d4pg", env_id, total_steps=train_steps, eval_every=None, seed=seed, actors=actors)
+        run = train_d4pg(env_id, cfg, progress=False, **fns)
+        updates = (run.env_steps - cfg.learning_starts) * cfg.updates_per_step / max(run.timings["update"], 1e-9)
+        rows.append({"kind": "d4pg", "actors": actors, "steps_per_s": round(run.env_steps / run.wall_time, 1),
+                     "wall_s": round(run.wall_time, 1), "updates_per_s": round(updates, 1),
+                     "final_eval": round(run.final_eval.mean, 1)})
+        log(f"  D4PG, actors={actors}: {run.wall_time:5.1f} s, {run.env_steps / run.wall_time:6.0f} env steps/s, "
+            f"learner {updates:6.0f} updates/s while updating, final eval {run.final_eval.mean:7.1f}")
+    if write:
+        command = (f"rlkit bench actors --env-id {env_id} --seconds {seconds:g} --steps {train_steps}")
+        path = write_curve(f"bench/actors_{env_id}.csv", rows, {"command": command, "seed": seed})
+        log(f"wrote {path}")
+    return rows

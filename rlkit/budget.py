@@ -73,6 +73,23 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "full": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2), "demo_steps": 20_000,
                  "eval_episodes": 10, "bias_episodes": 5},
     },
+    "05_d4pg": {
+        # train_*: the graded D4PG check (Pendulum-v1, each seed stops once an evaluation reaches -200; the
+        # reference functions get there in 2k-5k steps); demo_*: the notebook's own D4PG runs (none while
+        # grading: the grader trains train_seeds itself); eval_episodes: per evaluation in those runs;
+        # actor_counts, measure_seconds: section 9's collection measurement; actors_runs, actors_steps: its D4PG
+        # runs with that many actor processes (none of either while grading: the grader's sandbox is no place
+        # to time processes)
+        "smoke": {"train_steps": 1_500, "train_seeds": (0,), "demo_seeds": (0,), "demo_steps": 1_500,
+                  "eval_episodes": 2, "actor_counts": (1,), "measure_seconds": 1.0, "actors_runs": (1,),
+                  "actors_steps": 1_500},
+        "grade": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (), "demo_steps": 0,
+                  "eval_episodes": 1, "actor_counts": (), "measure_seconds": 0.0, "actors_runs": (),
+                  "actors_steps": 0},
+        "full": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2), "demo_steps": 10_000,
+                 "eval_episodes": 10, "actor_counts": (1, 2, 3), "measure_seconds": 5.0, "actors_runs": (0, 1, 2),
+                 "actors_steps": 6_000},
+    },
     "08_reward_design_hammer": {
         # train_*: the graded PPO check on the student's terms and weights (rlkit/Hammer-v0 preset; success is
         # measured by the grader); demo_*: the notebook's good-vs-bad runs (none while grading: the grader

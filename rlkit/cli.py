@@ -160,10 +160,13 @@ def _parse_sets(items: list[str]) -> dict[str, object]:
 def _curves(args: argparse.Namespace) -> int:
     from rlkit.curves import make_curves
 
+    overrides = _parse_sets(args.set)
+    for field in ("actors", "engine", "address"):  # the off-policy trainers' actor processes (D4PG's K actors)
+        if getattr(args, field) is not None:
+            overrides[field] = getattr(args, field)
     try:
-        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant,
-                    **_parse_sets(args.set))
-    except (KeyError, TypeError) as exc:
+        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant, **overrides)
+    except (KeyError, TypeError, ConnectionError) as exc:  # a bad name or field, a Ray address that does not answer
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
     return 0
@@ -183,6 +186,8 @@ def _bench(args: argparse.Namespace) -> int:
         bench.go2_throughput(num_envs=args.num_envs, steps=args.steps or 51_200, rounds=args.rounds)
     if args.what == "go2-ppo":
         bench.go2_training(steps=args.steps or 307_200, rounds=args.rounds)
+    if args.what == "actors":
+        bench.actors_scaling(args.env_id or "Pendulum-v1", seconds=args.seconds, train_steps=args.steps or 6_000)
     return 0
 
 
@@ -260,15 +265,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
     p.add_argument("--variant", default=None, help="a name for a run with --set overrides (an ablation's arm): "
                    "written to curves/ALGO-VARIANT_ENV.csv instead of the preset's curve")
+    p.add_argument("--actors", type=int, default=None, help="ddpg/td3/d4pg: actor processes collecting while the "
+                   "learner learns (config field actors; 0: none)")
+    p.add_argument("--engine", choices=("process", "ray"), default=None, help="where the actors run (ray: pip "
+                   "install 'rlkit[ray]')")
+    p.add_argument("--address", default=None, help="--engine ray: a running cluster's host:port (from `ray start "
+                   "--head`; default: a local Ray)")
     p.set_defaults(func=_reference_answers(_curves))
 
     p = sub.add_parser("bench", help="throughput benchmarks, printed as ratios within one run")
-    p.add_argument("what", choices=("ppo-vs-sb3", "ddpg-vs-sb3", "go2", "go2-ppo"))
-    p.add_argument("--env-id", default=None, help="ppo-vs-sb3: default HalfCheetah-v5")
+    p.add_argument("what", choices=("ppo-vs-sb3", "ddpg-vs-sb3", "go2", "go2-ppo", "actors"))
+    p.add_argument("--env-id", default=None, help="ppo-vs-sb3: default HalfCheetah-v5; actors: Pendulum-v1")
+    p.add_argument("--seconds", type=float, default=5.0, help="actors: seconds of collection per actor count")
     p.add_argument("--num-envs", type=int, default=256, help="go2: robots stepped together")
     p.add_argument("--steps", type=int, default=None, help="env steps per round and contender "
                    "(default 100,000; go2: 51,200 per variant; go2-ppo: 307,200; ddpg-vs-sb3: gradient steps, "
-                   "default 1,000)")
+                   "default 1,000; actors: env steps of each D4PG run, default 6,000)")
     p.add_argument("--threads", type=int, default=1, help="ddpg-vs-sb3: torch threads of both contenders")
     p.add_argument("--rounds", type=int, default=3, help="alternating rounds (medians are reported)")
     p.set_defaults(func=_reference_answers(_bench))

@@ -172,6 +172,7 @@ class Run:
         self.eval_fn = eval_fn
         self.rng = seed_everything(config.seed)  # python, numpy, torch; the Generator the trainer samples with
         env_kwargs = dict(env_kwargs or {})
+        self.env_id, self.env_kwargs = env_id, env_kwargs  # what a trainer's own actor processes rebuild
         self.envs = make_vec_env(env_id, config.num_envs, seed=config.seed, **env_kwargs)
         self.obs, _ = self.envs.reset(seed=[config.seed + i for i in range(config.num_envs)])
         self.eval_env = make_env(env_id, **env_kwargs)

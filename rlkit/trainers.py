@@ -63,8 +63,8 @@ TRAINERS: dict[str, Trainer] = {
                    ("td3_target", "smoothed_target_action", "actor_loss", "polyak_update", "noisy_action")),
     "d4pg": Trainer("d4pg", "offpolicy", "rlkit.offpolicy.d4pg:train_d4pg", "rlkit.offpolicy.d4pg:D4PGConfig",
                     "rlkit.offpolicy.presets:PRESETS",
-                    ("projected_distribution", "categorical_critic_loss", "actor_loss", "polyak_update",
-                     "noisy_action")),
+                    ("projected_distribution", "categorical_critic_loss", "n_step_return", "actor_loss",
+                     "polyak_update", "noisy_action")),
 }
 
 

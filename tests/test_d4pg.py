@@ -40,3 +40,35 @@ def test_d4pg_learns_pendulum_over_seeds(reference_answers):
         history = get_trainer("d4pg").train("Pendulum-v1", cfg, progress=False).history["eval_return"]
         runs.append((history[0], history[-1]))
     assert all(start < -900 and final > -400 for start, final in runs), runs
+
+
+def test_d4pg_with_an_actor_process_fills_the_replay_and_closes_it(reference_answers, monkeypatch):
+    """actors=1: every env step comes from the actor process (through its own n-step adder), the learner
+    publishes its weights once the warm-up is over, and the pool is closed when the run ends."""
+    from rlkit.offpolicy import loop
+
+    pools = []
+    real = loop.ActorCollection
+
+    class Recording(real):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            pools.append(self)
+
+    monkeypatch.setattr(loop, "ActorCollection", Recording)
+    cfg = D4PGConfig(**{**TINY, "total_steps": 400, "eval_every": 200, "n_step": 3, "actors": 1})
+    result = train_d4pg("Pendulum-v1", cfg, progress=False)
+    (collection,) = pools
+    assert collection.acting and collection.pool._closed  # the policy was published; the processes are gone
+    assert collection.pool.steps_collected == result.env_steps >= 400
+    replay = collection.run.replay
+    assert len(replay) == result.env_steps - collection.adders[0].pending.sum()  # one transition per step
+    assert abs(float(replay.discount[:len(replay)].min()) - 0.99**3) < 1e-6  # 3-step transitions
+    assert result.history["env_steps"][0] == 0 and len(result.history["eval_return"]) >= 2
+
+
+def test_actor_settings_are_checked():
+    with pytest.raises(ValueError, match=r"address='h:1' is a Ray cluster's: set engine='ray' and actors >= 1"):
+        train_d4pg("Pendulum-v1", D4PGConfig(**{**TINY, "address": "h:1"}), progress=False)
+    with pytest.raises(ValueError, match=r"engine='spark' must be 'process' or 'ray'"):
+        train_d4pg("Pendulum-v1", D4PGConfig(**{**TINY, "engine": "spark", "actors": 1}), progress=False)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -49,7 +50,7 @@ def test_time_limit_stores_final_obs_and_does_not_terminate():
         np.testing.assert_allclose(r.discount[:410], 0.9)
 
 
-def test_n_step_transitions_through_the_run():
+def test_n_step_transitions_through_the_run(reference_answers):
     with _run(num_envs=1, n_step=3) as run:
         for _ in range(10):
             run.collect(lambda obs: obs[:, :1] * 0, random=True)
@@ -208,3 +209,45 @@ def test_q_bias_compares_q_with_the_discounted_return_that_followed():
         rewards.append(r)
     expected = [sum(0.9 ** (k - t) * rewards[k] for k in range(t, 200)) for t in range(50)]
     np.testing.assert_allclose(bias.mc_return[:50], expected, rtol=1e-6)
+
+
+def test_ou_noise_is_the_ar1_process_its_docstring_states():
+    """Stationary std sigma sqrt(dt / (1 - rho^2)) and lag-k autocorrelation rho^k, rho = 1 - theta dt, over
+    200,000 steps of 4 independent processes; reset zeroes only the envs whose episode ended."""
+    from rlkit.offpolicy.noise import OrnsteinUhlenbeckNoise
+
+    ou = OrnsteinUhlenbeckNoise(4, 1, sigma=0.3, theta=5.0, dt=0.02, rng=np.random.default_rng(0))  # rho = 0.9
+    xs = np.stack([ou.sample()[:, 0] for _ in range(200_000)])[1_000:]  # past the transient from 0
+    rho = 0.9
+    want_std = 0.3 * math.sqrt(0.02 / (1 - rho**2))
+    assert math.isclose(ou.stationary_std, want_std)
+    np.testing.assert_allclose(xs.std(axis=0), want_std, rtol=0.05)
+    for lag in (1, 5):
+        corr = np.mean([np.corrcoef(xs[:-lag, i], xs[lag:, i])[0, 1] for i in range(4)])
+        assert abs(corr - rho**lag) < 0.03, (lag, corr)
+    ou.reset(np.array([True, False, False, True]))
+    assert ou.x[0, 0] == ou.x[3, 0] == 0.0 and ou.x[1, 0] != 0.0 and ou.x[2, 0] != 0.0
+    with pytest.raises(ValueError, match="theta \\* dt < 2"):
+        OrnsteinUhlenbeckNoise(1, 1, 0.2, theta=300.0, dt=0.01)
+
+
+def test_ddpg_with_ou_noise_explores_in_bounds_and_resets_at_episode_ends(reference_answers, monkeypatch):
+    from rlkit.offpolicy.noise import OrnsteinUhlenbeckNoise
+
+    ends = []
+    real_reset = OrnsteinUhlenbeckNoise.reset
+
+    def recording_reset(self, ended=None):
+        if ended is not None and np.asarray(ended).any():
+            ends.append(len(ends))
+        real_reset(self, ended)
+
+    monkeypatch.setattr(OrnsteinUhlenbeckNoise, "reset", recording_reset)
+    cfg = DDPGConfig(**{**TINY, "total_steps": 450, "exploration": "ou", "exploration_noise": 0.5})
+    result = train_ddpg("Pendulum-v1", cfg, progress=False)  # the run's bounds check refuses any action outside
+    assert result.env_steps == 450 and len(result.history["eval_return"]) >= 2
+    assert len(ends) == 2  # Pendulum's episodes end at steps 200 and 400: the process restarts from 0 there
+    with pytest.raises(ValueError, match="exploration='ou' is not available with actors"):
+        train_ddpg("Pendulum-v1", DDPGConfig(**{**TINY, "exploration": "ou", "actors": 1}), progress=False)
+    with pytest.raises(ValueError, match="exploration='brownian' must be 'gaussian' or 'ou'"):
+        train_ddpg("Pendulum-v1", DDPGConfig(**{**TINY, "exploration": "brownian"}), progress=False)

@@ -393,3 +393,81 @@ def test_checked_target_converts_or_explains():
     negative[2, :2] = torch.tensor([-0.1, 0.5])
     with pytest.raises(ValueError, match="negative probabilities"):
         checked_target(negative, (3, 5), "projected_distribution", probabilities=True)
+
+
+# --- n-step return and prioritized replay's weights (notebook 05) -----------------------------------------------
+
+
+def _brute_n_step(rewards, terminated, truncated, gamma):
+    """Walk each window step by step until its first end: R, gamma^m, terminated-at-the-end."""
+    out = []
+    for r, te, tr in zip(rewards.tolist(), terminated.tolist(), truncated.tolist()):
+        total, m, done = 0.0, 0, False
+        for k in range(len(r)):
+            total += gamma**k * r[k]
+            m = k + 1
+            if te[k] or tr[k]:
+                done = bool(te[k])
+                break
+        out.append((total, gamma**m, done))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_n_step_return_matches_a_step_by_step_walk_with_ends_inside_the_window(seed):
+    from rlkit.answer_key.dpg_math import n_step_return
+
+    g = torch.Generator().manual_seed(seed)
+    m_rows, n, gamma = 200, 5, 0.97
+    rewards = torch.randn(m_rows, n, generator=g)
+    terminated = torch.rand(m_rows, n, generator=g) < 0.1  # ends anywhere, and junk flags after the first end
+    truncated = torch.rand(m_rows, n, generator=g) < 0.1
+    R, discount, done = n_step_return(rewards, terminated, truncated, gamma)
+    want = _brute_n_step(rewards, terminated, truncated, gamma)
+    _close(R, [w[0] for w in want], rtol=1e-5, atol=1e-5)
+    _close(discount, [w[1] for w in want], rtol=1e-6)
+    assert done.tolist() == [w[2] for w in want]
+    ended = (terminated | truncated).any(1)
+    assert 0 < int(ended.sum()) < m_rows and int(done.sum()) > 0  # every kind of window occurred
+
+
+def test_n_step_return_hand_computed():
+    from rlkit.answer_key.dpg_math import n_step_return
+
+    r = torch.tensor([[1.0, 2.0, 4.0], [1.0, 2.0, 4.0], [1.0, 2.0, 4.0]])
+    te = torch.tensor([[False, False, False], [False, True, False], [False, False, False]])
+    tr = torch.tensor([[False, False, False], [False, False, False], [True, False, True]])
+    R, discount, done = n_step_return(r, te, tr, 0.5)
+    _close(R, [1 + 1 + 1, 1 + 1, 1])  # 1 + 0.5*2 + 0.25*4; cut after step 1 (terminated); after step 0 (truncated)
+    _close(discount, [0.125, 0.25, 0.5])
+    assert done.tolist() == [False, True, False]
+
+
+def test_importance_weights_formula_max_one_and_beta_zero():
+    from rlkit.answer_key.dpg_math import importance_weights
+
+    p = torch.tensor([0.5, 0.25, 0.125, 0.125])
+    w = importance_weights(p, 8, 1.0)
+    _close(w, [0.25, 0.5, 1.0, 1.0])  # (8 P)^-1 = 1/4, 1/2, 1, 1; already max 1
+    w = importance_weights(p, 100, 0.5)
+    raw = (100 * p.double()) ** -0.5
+    _close(w, raw / raw.max(), rtol=1e-6)
+    _close(importance_weights(p, 100, 0.0), torch.ones(4))
+
+
+def test_adder_and_per_buffer_refuse_malformed_student_functions():
+    from rlkit.offpolicy.nstep import NStepAdder
+    from rlkit.offpolicy.prioritized import PrioritizedReplayBuffer
+
+    obs, act = np.zeros((1, 3)), np.zeros((1, 2))
+    adder = NStepAdder(3, 0.9, 1, lambda r, te, tr, g: r.sum(1))  # forgets discount and done
+    with pytest.raises(TypeError, match=r"n_step_return must return a tuple \(R, discount, done\)"):
+        adder.add(obs, act, [1.0], obs, [True], [False])
+    adder = NStepAdder(3, 0.9, 1, lambda r, te, tr, g: (r.sum(), torch.ones(len(r)), te.any(1)))
+    with pytest.raises(ValueError, match=r"R of shape \(\); expected \(1,\)"):
+        adder.add(obs, act, [1.0], obs, [True], [False])
+    buf = PrioritizedReplayBuffer(8, 3, 2, importance_weights=lambda p, n, b: 2 * (n * p) ** -b)  # max is not 1
+    buf.add(obs=np.zeros((4, 3)), action=np.zeros((4, 2)), reward=np.zeros(4), next_obs=np.zeros((4, 3)),
+            terminated=np.zeros(4, bool), discount=np.full(4, 0.9))
+    with pytest.raises(ValueError, match=r"outside \(0, 1\].*divide \(N P\(i\)\)\^-beta by its maximum"):
+        buf.sample(4, np.random.default_rng(0))

@@ -138,6 +138,8 @@ REFUSED = "this is the reference implementation from rlkit.answer_key, not yours
     ("03_ppo", "ex3_truncation_bug", "from rlkit.answer_key.pg_math import gae_targets as advantages_and_returns"),
     ("04_ddpg", "ex1_critic_target", "from rlkit.answer_key.dpg_math import critic_target"),
     ("04_ddpg", "ex5_td3", "from rlkit.answer_key.dpg_math import smoothed_target_action"),
+    ("05_d4pg", "ex2_projection", "from rlkit.answer_key.dpg_math import projected_distribution"),
+    ("05_d4pg", "ex4_n_step", "from rlkit.answer_key.dpg_math import n_step_return"),
     (GO2, "ex2_observation", "from rlkit.answer_key.go2 import observation"),
     (GO2, "ex4_gait_terms", "from rlkit.answer_key.go2 import foot_clearance"),
     ("08_reward_design_hammer", "ex1_progress_terms", "from rlkit.answer_key.hammer_rewards import lift_reward"),
@@ -191,6 +193,7 @@ def test_go2_training_self_check_passes_and_prints_its_score(student_edition, ca
 FORM_CHECKS = [("01_spinning_up_concepts", "ex7_taxonomy", "ANSWERS", "model-based"),
                ("03_ppo", "ex5_diagnoses", "DIAGNOSES", "healthy"),
                ("04_ddpg", "ex7_concepts", "CONCEPTS", "reward-only"),
+               ("05_d4pg", "ex7_concepts", "CONCEPTS", "half"),
                ("08_reward_design_hammer", "ex6_hacking", "HACKING", "align"),
                (GO2, "ex6_hacking", "HACKING", "healthy")]
 

@@ -238,7 +238,7 @@ def _brute_nstep(stream, n, gamma):
 def test_nstep_matches_brute_force_over_random_episodes(n):
     gamma, num_envs, steps = 0.9, 3, 120
     streams = _episode_streams(seed=n, num_envs=num_envs, steps=steps)
-    adder = NStepAdder(n, gamma, num_envs)
+    adder = NStepAdder(n, gamma, num_envs, "reference")
     got = []
     for t in range(steps):
         ids = np.array([s["id"][t] for s in streams], dtype=np.float64)
@@ -283,7 +283,7 @@ def test_nstep_matches_brute_force_over_random_episodes(n):
 
 def test_nstep_hand_derived_window():
     gamma = 0.5
-    adder = NStepAdder(3, gamma, 1)
+    adder = NStepAdder(3, gamma, 1, "reference")
 
     def step(i, r, term=False, trunc=False):
         return adder.add([[i]], [[i]], [r], [[i + 0.5]], [term], [trunc])
@@ -326,7 +326,7 @@ def test_nstep_n1_is_the_one_step_transition():
 
 
 def test_nstep_output_feeds_the_replay():
-    adder, buf = NStepAdder(3, 0.99, 2), ReplayBuffer(32, 3, 2)
+    adder, buf = NStepAdder(3, 0.99, 2, "reference"), ReplayBuffer(32, 3, 2)
     rng = np.random.default_rng(6)
     for t in range(10):
         out = adder.add(
@@ -351,9 +351,9 @@ def test_nstep_errors():
         NStepAdder(0, 0.99, 2)
     for gamma in (0.0, 1.5, -0.1):
         with pytest.raises(ValueError, match=r"gamma must lie in \(0, 1\]"):
-            NStepAdder(3, gamma, 2)
-    NStepAdder(3, 1.0, 2)  # gamma = 1 is allowed
-    adder = NStepAdder(3, 0.99, 2)
+            NStepAdder(3, gamma, 2, "reference")
+    NStepAdder(3, 1.0, 2, "reference")  # gamma = 1 is allowed
+    adder = NStepAdder(3, 0.99, 2, "reference")
     ok = dict(
         obs=np.zeros((2, 3)),
         action=np.zeros((2, 1)),
@@ -411,7 +411,8 @@ def test_sumtree_edges():
 
 
 def _per_with_priorities(priorities, alpha=0.6, beta=0.4, eps=1e-6):
-    buf = _filled(len(priorities) + 3, len(priorities), cls=PrioritizedReplayBuffer, alpha=alpha, beta=beta, eps=eps)
+    buf = _filled(len(priorities) + 3, len(priorities), cls=PrioritizedReplayBuffer, importance_weights="reference",
+                  alpha=alpha, beta=beta, eps=eps)
     buf.update_priorities(np.arange(len(priorities)), priorities)
     return buf
 
@@ -456,7 +457,7 @@ def test_per_stratified_draws_one_per_segment():
 
 def test_new_items_enter_at_max_priority():
     alpha, eps = 0.6, 1e-6
-    buf = _filled(10, 3, cls=PrioritizedReplayBuffer, alpha=alpha, eps=eps)
+    buf = _filled(10, 3, cls=PrioritizedReplayBuffer, importance_weights="reference", alpha=alpha, eps=eps)
     np.testing.assert_array_equal(buf.tree[np.arange(3)], 1.0)  # max starts at 1.0
     buf.update_priorities([0, 1, 2], [0.1, 7.0, 0.2])
     assert buf.max_priority == pytest.approx(7.0 + eps)
@@ -476,7 +477,7 @@ def test_per_state_dict_round_trip():
     buf.update_priorities([6, 7], [4.0, 12.0])
     state = _roundtrip(buf.state_dict())
     assert all(isinstance(v, (torch.Tensor, int)) for v in state.values())
-    restored = PrioritizedReplayBuffer(8, 3, 2)
+    restored = PrioritizedReplayBuffer(8, 3, 2, importance_weights="reference")
     restored.load_state_dict(state)
     assert restored.max_priority == buf.max_priority
     np.testing.assert_array_equal(restored.tree.tree, buf.tree.tree)
@@ -484,7 +485,7 @@ def test_per_state_dict_round_trip():
     np.testing.assert_array_equal(a.indices, b.indices)
     assert torch.equal(a.weights, b.weights) and torch.equal(a.obs, b.obs)
     with pytest.raises(ValueError, match=r"alpha=0\.6, this one alpha=0\.5"):
-        PrioritizedReplayBuffer(8, 3, 2, alpha=0.5).load_state_dict(state)
+        PrioritizedReplayBuffer(8, 3, 2, alpha=0.5, importance_weights="reference").load_state_dict(state)
 
 
 def test_per_errors():
@@ -493,7 +494,7 @@ def test_per_errors():
     for beta in (-0.1, 1.5):
         with pytest.raises(ValueError, match=r"beta must lie in \[0, 1\]"):
             PrioritizedReplayBuffer(8, 3, 2, beta=beta)
-    buf = _filled(8, 4, cls=PrioritizedReplayBuffer)
+    buf = _filled(8, 4, cls=PrioritizedReplayBuffer, importance_weights="reference")
     with pytest.raises(ValueError, match=r"beta must lie in \[0, 1\]"):
         buf.beta = 1.2
     with pytest.raises(ValueError, match=r"non-finite priorities.*check the loss"):

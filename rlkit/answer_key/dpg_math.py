@@ -17,6 +17,8 @@ gamma^m. Targets carry no gradient (they are returned detached).
     support              z_i = v_min + i * dz,  dz = (v_max - v_min) / (K - 1),  v_max ~ r_max / (1 - gamma)
     projection (C51)     m_i = sum_j p_j * clip(1 - |clip(r + gamma (1 - term) z_j, v_min, v_max) - z_i| / dz, 0, 1)
     critic loss (D4PG)   L^Z = -sum_i m_i * log softmax(logits)_i   (per sample; the caller takes the mean)
+    n-step return        R = sum_{k<m} gamma^k r_{t+k},  discount = gamma^m,  m = steps to the window's first end
+    PER weights          w_i = (N * P(i))^-beta / max_j (N * P(j))^-beta
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ __all__ = [
     "actor_loss",
     "categorical_critic_loss",
     "critic_target",
+    "importance_weights",
+    "n_step_return",
     "noisy_action",
     "polyak_update",
     "projected_distribution",
@@ -168,3 +172,35 @@ def categorical_critic_loss(logits: torch.Tensor, target_probs: torch.Tensor) ->
     """
     log_probs = torch.log_softmax(logits, dim=-1)  # log softmax(logits)_i, stable
     return -(target_probs.detach() * log_probs).sum(-1)  # L^Z = -sum_i m_i log p_i, one per sample
+
+
+def n_step_return(
+    rewards: torch.Tensor, terminated: torch.Tensor, truncated: torch.Tensor, gamma: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The n-step transition of each window of ``n`` consecutive steps, ``(R, discount, done)``, each ``(M,)``.
+
+    Row i holds the steps t, t+1, ..., t+n-1 of one env (``rewards``, ``terminated``, ``truncated``: ``(M, n)``);
+    the window stops at its first end, m = 1 + the first k where the episode terminated or was truncated
+    (m = n when it runs on), and what lies after that end belongs to another episode. ``R = sum_{k<m} gamma^k
+    r_{t+k}``, ``discount = gamma^m``, ``done`` = the window ended in a termination (a truncation bootstraps).
+    """
+    rewards = torch.as_tensor(rewards, dtype=torch.float64)
+    ended = torch.as_tensor(terminated, dtype=torch.bool) | torch.as_tensor(truncated, dtype=torch.bool)
+    n = rewards.shape[1]
+    k = torch.arange(n)
+    first_end = torch.where(ended, k, n).min(dim=1).values  # index of the first end, n where there is none
+    m = torch.clamp(first_end + 1, max=n)  # rewards summed
+    inside = k < m[:, None]  # the steps of the window's own episode
+    R = (torch.where(inside, gamma**k * rewards, 0.0)).sum(1)  # sum_{k<m} gamma^k r_{t+k}
+    done = torch.as_tensor(terminated, dtype=torch.bool).gather(1, (m - 1)[:, None])[:, 0]  # terminated at t+m-1
+    return R.float(), (gamma ** m.double()).float(), done
+
+
+def importance_weights(probabilities: torch.Tensor, size: int, beta: float) -> torch.Tensor:
+    """Prioritized replay's importance-sampling weights, ``(B,)``: ``w_i = (N P(i))^-beta`` normalized by their
+    maximum, so the largest weight is 1 and the correction only ever scales the loss down.
+
+    probabilities: ``(B,)``, P(i) of each sampled transition; size: N, transitions stored; beta in [0, 1].
+    """
+    w = (size * torch.as_tensor(probabilities, dtype=torch.float64)) ** -beta  # (N P(i))^-beta
+    return (w / w.max()).float()  # / max_j w_j

@@ -1,4 +1,5 @@
-"""Off-policy training shared by the course: replay, n-step returns, prioritized replay, DDPG and TD3.
+"""Off-policy training shared by the course: replay, n-step returns, prioritized replay, exploration noise,
+parallel actors, DDPG, TD3 and D4PG.
 
 A sibling of :mod:`rlkit.onpolicy`: both drive the run loop of :mod:`rlkit.run`. Students use these trainers
 with the functions they write in notebooks 04 and 05 (see :mod:`rlkit.offpolicy.functions`); the reference
@@ -15,6 +16,7 @@ _EXPORTS = {
     "D4PGConfig": "d4pg", "train_d4pg": "d4pg",
     "OffPolicyRun": "loop", "ReplayBuffer": "replay", "ReplayBatch": "replay", "NStepAdder": "nstep",
     "PrioritizedReplayBuffer": "prioritized", "SumTree": "prioritized",
+    "OrnsteinUhlenbeckNoise": "noise", "ActorPool": "actors", "ActorSpec": "actors",
 }
 __all__ = sorted(_EXPORTS)
 

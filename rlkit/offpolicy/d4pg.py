@@ -31,9 +31,9 @@ from torch import nn
 from rlkit.logger import Logger
 from rlkit.nets import mlp
 from rlkit.normalizer import RunningMeanStd
-from rlkit.offpolicy.ddpg import DDPGAgent, DDPGConfig, ddpg_functions, frozen_parameters, target_copy
+from rlkit.offpolicy.ddpg import DDPGAgent, DDPGConfig, check_config, ddpg_functions, frozen_parameters, target_copy
 from rlkit.offpolicy.functions import checked_target, resolve_functions
-from rlkit.offpolicy.loop import OffPolicyRun, train_off_policy
+from rlkit.offpolicy.loop import OffPolicyRun, replay_function_names, train_off_policy
 from rlkit.offpolicy.replay import ReplayBatch
 from rlkit.run import RunResult, torch_settings
 
@@ -116,8 +116,8 @@ class D4PGAgent(DDPGAgent):
     cross-entropy, the actor climbs the critic's mean. Without ``distributional`` it is DDPG's agent."""
 
     def __init__(self, obs_dim: int, low: torch.Tensor, high: torch.Tensor, cfg: D4PGConfig,
-                 fns: Mapping[str, Callable[..., Any]]) -> None:
-        super().__init__(obs_dim, low, high, cfg, fns)
+                 fns: Mapping[str, Callable[..., Any]], rng: Any = None) -> None:
+        super().__init__(obs_dim, low, high, cfg, fns, rng)
         if not cfg.distributional:
             return
         self.support = categorical_support(cfg.v_min, cfg.v_max, cfg.num_atoms)
@@ -165,7 +165,8 @@ def d4pg_functions(cfg: D4PGConfig, **given: Callable[..., Any] | None) -> dict[
     """The student functions this config's update calls, resolved by name."""
     if not cfg.distributional:
         return ddpg_functions(cfg, **given)
-    names = ("projected_distribution", "categorical_critic_loss", "actor_loss", "polyak_update", "noisy_action")
+    names = ("projected_distribution", "categorical_critic_loss", "actor_loss", "polyak_update", "noisy_action",
+             *replay_function_names(cfg))
     return resolve_functions("train_d4pg", **{n: given.get(n) for n in names})
 
 
@@ -182,21 +183,21 @@ def train_d4pg(
     **functions: Callable[..., Any] | None,
 ) -> RunResult:
     """Train D4PG on ``env_id`` with the student's functions by name (``projected_distribution``,
-    ``categorical_critic_loss``, ``actor_loss``, ``polyak_update``, ``noisy_action``; with
+    ``categorical_critic_loss``, ``actor_loss``, ``polyak_update``, ``noisy_action``, ``n_step_return`` when
+    ``n_step`` > 1, ``importance_weights`` with ``prioritized``; with
     ``distributional=False`` DDPG's ``critic_target`` instead); the rest as :func:`train_ddpg`."""
     cfg = config or D4PGConfig()
     if not isinstance(cfg, D4PGConfig):
         raise TypeError(f"train_d4pg needs a D4PGConfig, got {type(cfg).__name__}")
-    problems = cfg.problems()
     if cfg.distributional:
         categorical_support(cfg.v_min, cfg.v_max, cfg.num_atoms)  # a clear error for a bad support, up front
-    if problems:
-        raise ValueError("D4PGConfig: " + "; ".join(problems))
+    check_config(cfg)
     fns = d4pg_functions(cfg, **functions)
     run = OffPolicyRun("D4PG", env_id, cfg, logger, dashboard, checkpoint_dir, progress, env_kwargs, eval_fn)
     with torch_settings(cfg.torch_threads), run:
-        obs_dim = run.prepare(cfg)
-        agent = D4PGAgent(obs_dim, torch.as_tensor(run.low), torch.as_tensor(run.high), cfg, fns)
+        obs_dim = run.prepare(cfg, fns)
+        agent = D4PGAgent(obs_dim, torch.as_tensor(run.low), torch.as_tensor(run.high), cfg, fns, run.rng)
+        run.exploration_noise = agent.ou  # reset where an episode ends (OU noise; None for Gaussian)
         obs_rms = RunningMeanStd((obs_dim,)) if cfg.normalize_obs else None
         run.attach(agent.actor, obs_rms, critic=agent.critic, **agent.state(),
                    replay=run.replay if cfg.save_replay else None)

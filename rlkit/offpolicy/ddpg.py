@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -39,11 +40,12 @@ from rlkit.logger import Logger
 from rlkit.nets import DeterministicActor, QCritic
 from rlkit.normalizer import RunningMeanStd
 from rlkit.offpolicy.functions import checked_target, resolve_functions
-from rlkit.offpolicy.loop import OffPolicyConfig, OffPolicyRun, train_off_policy
+from rlkit.offpolicy.loop import OffPolicyConfig, OffPolicyRun, replay_function_names, train_off_policy
+from rlkit.offpolicy.noise import OrnsteinUhlenbeckNoise
 from rlkit.offpolicy.replay import ReplayBatch
 from rlkit.run import RunResult, torch_settings
 
-__all__ = ["DDPGAgent", "DDPGConfig", "TD3Config", "ddpg_functions", "frozen_parameters", "target_copy",
+__all__ = ["DDPGAgent", "DDPGConfig", "TD3Config", "check_config", "ddpg_functions", "frozen_parameters", "target_copy",
            "train_ddpg", "train_td3"]
 
 OffPolicyResult = RunResult
@@ -57,7 +59,10 @@ class DDPGConfig(OffPolicyConfig):
     tau: float = 0.005  # Polyak step of the target nets
     actor_lr: float = 3e-4  # Adam step size of the actor
     critic_lr: float = 3e-4  # Adam step size of the critic(s)
-    exploration_noise: float = 0.1  # std of the Gaussian exploration noise, in units of the action scale
+    exploration_noise: float = 0.1  # std of the Gaussian exploration noise (OU: its sigma), in action-scale units
+    exploration: str = "gaussian"  # "gaussian" (noisy_action) or "ou" (the DDPG paper's Ornstein-Uhlenbeck noise)
+    ou_theta: float = 0.15  # exploration="ou": the mean reversion rate (the paper's 0.15)
+    ou_dt: float = 1e-2  # exploration="ou": the Euler time step (the paper's 1e-2)
     hidden: tuple[int, ...] = (256, 256)  # hidden layers of actor and critic
     activation: str = "ReLU"  # activation between layers (a name in rlkit.nets.ACTIVATIONS)
     twin_critics: bool = False  # TD3: two critics, the target takes their minimum (clipped double-Q)
@@ -125,12 +130,18 @@ def frozen_parameters(parameters: Iterable[nn.Parameter]) -> Iterator[None]:
             p.requires_grad_(flag)
 
 
-def _check_config(cfg: DDPGConfig) -> None:
+def check_config(cfg: DDPGConfig) -> None:
+    """A clear ValueError listing what is wrong with ``cfg`` (the replay's and DDPG's fields), with the fixes."""
     problems = cfg.problems()
     if cfg.policy_delay < 1:
         problems.append(f"policy_delay={cfg.policy_delay} must be at least 1")
     if not 0.0 < cfg.tau <= 1.0:
         problems.append(f"tau={cfg.tau} must be in (0, 1]")
+    if cfg.exploration not in ("gaussian", "ou"):
+        problems.append(f"exploration={cfg.exploration!r} must be 'gaussian' or 'ou'")
+    if cfg.exploration == "ou" and cfg.actors:
+        problems.append("exploration='ou' is not available with actors (the actor processes explore with your "
+                        "noisy_action): use exploration='gaussian' or actors=0")
     if problems:
         raise ValueError(f"{type(cfg).__name__}: " + "; ".join(problems))
 
@@ -143,9 +154,11 @@ class DDPGAgent:
     """
 
     def __init__(self, obs_dim: int, low: torch.Tensor, high: torch.Tensor, cfg: DDPGConfig,
-                 fns: Mapping[str, Callable[..., Any]]) -> None:
+                 fns: Mapping[str, Callable[..., Any]], rng: np.random.Generator | None = None) -> None:
         act_dim = int(low.numel())
         self.cfg, self.fns, self.low, self.high = cfg, fns, low, high
+        self.ou = (OrnsteinUhlenbeckNoise(cfg.num_envs, act_dim, cfg.exploration_noise, cfg.ou_theta, cfg.ou_dt, rng)
+                   if getattr(cfg, "exploration", "gaussian") == "ou" else None)
         self.actor = DeterministicActor(obs_dim, act_dim, cfg.hidden, high.tolist(), cfg.activation)
         self.critic: nn.Module = (TwinQ(obs_dim, act_dim, cfg.hidden, cfg.activation) if cfg.twin_critics
                                   else QCritic(obs_dim, act_dim, cfg.hidden, cfg.activation))
@@ -158,10 +171,14 @@ class DDPGAgent:
         """What a checkpoint saves besides the actor and critic (see :meth:`rlkit.run.Run.attach`)."""
         return {"actor_target": self.actor_target, "critic_target": self.critic_target,
                 "actor_optimizer": self.actor_optimizer, "critic_optimizer": self.critic_optimizer,
-                "counters": self.counters}
+                "counters": self.counters, "ou_noise": self.ou}
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        """Exploration: mu(s) plus Gaussian noise, clipped to the action bounds."""
+        """Exploration: mu(s) plus Gaussian noise (``noisy_action``) or the OU process's state, in units of the
+        action scale, clipped to the action bounds."""
+        if self.ou is not None:
+            scale = (self.high - self.low) / 2
+            return torch.clamp(self.actor(obs) + scale * torch.from_numpy(self.ou.sample()), self.low, self.high)
         return self.fns["noisy_action"](self.actor(obs), self.cfg.exploration_noise, self.low, self.high)
 
     def target(self, batch: ReplayBatch) -> torch.Tensor:
@@ -217,6 +234,7 @@ def ddpg_functions(cfg: DDPGConfig, **given: Callable[..., Any] | None) -> dict[
     names = ["actor_loss", "polyak_update", "noisy_action", "td3_target" if cfg.twin_critics else "critic_target"]
     if cfg.policy_noise > 0:
         names.append("smoothed_target_action")
+    names += replay_function_names(cfg)
     return resolve_functions("train_td3" if cfg.twin_critics else "train_ddpg", **{n: given.get(n) for n in names})
 
 
@@ -230,6 +248,8 @@ def train_ddpg(
     noisy_action: Callable[..., Any] | None = None,
     td3_target: Callable[..., Any] | None = None,
     smoothed_target_action: Callable[..., Any] | None = None,
+    n_step_return: Callable[..., Any] | None = None,
+    importance_weights: Callable[..., Any] | None = None,
     logger: Logger | None = None,
     dashboard: Any | None = None,
     checkpoint_dir: str | Path | None = None,
@@ -241,22 +261,25 @@ def train_ddpg(
 
     The math comes in by name, as in ``train_ppo``: ``actor_loss``, ``polyak_update``, ``noisy_action`` and
     ``critic_target`` (DDPG) or ``td3_target`` (``twin_critics``), plus ``smoothed_target_action`` when
-    ``policy_noise`` > 0 (required; ``"reference"`` or ``RLKIT_REFERENCE_ANSWERS=1`` takes the answer
+    ``policy_noise`` > 0, ``n_step_return`` when ``n_step`` > 1 and ``importance_weights`` with
+    ``prioritized`` (notebook 05's pieces; required; ``"reference"`` or ``RLKIT_REFERENCE_ANSWERS=1`` takes the answer
     key's where installed, see :mod:`rlkit.resolve`). Logged per evaluation window: episode_return,
     critic_loss, actor_loss, q_mean, steps_per_s; and eval_return at every evaluation. With
     ``checkpoint_dir`` the run saves every ``checkpoint_every`` steps (replay included unless
     ``save_replay=False``) and, called again, resumes from the newest checkpoint.
     """
     cfg = config or DDPGConfig()
-    _check_config(cfg)
+    check_config(cfg)
     fns = ddpg_functions(cfg, critic_target=critic_target, actor_loss=actor_loss, polyak_update=polyak_update,
                          noisy_action=noisy_action, td3_target=td3_target,
-                         smoothed_target_action=smoothed_target_action)
+                         smoothed_target_action=smoothed_target_action, n_step_return=n_step_return,
+                         importance_weights=importance_weights)
     name = "TD3" if cfg.twin_critics else "DDPG"
     run = OffPolicyRun(name, env_id, cfg, logger, dashboard, checkpoint_dir, progress, env_kwargs, eval_fn)
     with torch_settings(cfg.torch_threads), run:
-        obs_dim = run.prepare(cfg)  # the replay and the n-step adder; clear errors for unsupported spaces
-        agent = DDPGAgent(obs_dim, torch.as_tensor(run.low), torch.as_tensor(run.high), cfg, fns)
+        obs_dim = run.prepare(cfg, fns)  # the replay and the n-step adder; clear errors for unsupported spaces
+        agent = DDPGAgent(obs_dim, torch.as_tensor(run.low), torch.as_tensor(run.high), cfg, fns, run.rng)
+        run.exploration_noise = agent.ou  # reset where an episode ends (OU noise; None for Gaussian)
         obs_rms = RunningMeanStd((obs_dim,)) if cfg.normalize_obs else None
         run.attach(agent.actor, obs_rms, critic=agent.critic, **agent.state(),
                    replay=run.replay if cfg.save_replay else None)

@@ -28,6 +28,8 @@ NOTEBOOK = {  # where a student writes each function
     "actor_loss": "04_ddpg",
     "projected_distribution": "05_d4pg",
     "categorical_critic_loss": "05_d4pg",
+    "n_step_return": "05_d4pg",
+    "importance_weights": "05_d4pg",
 }
 
 

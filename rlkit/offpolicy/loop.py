@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +34,8 @@ from rlkit.offpolicy.prioritized import PrioritizedReplayBuffer
 from rlkit.offpolicy.replay import ReplayBatch, ReplayBuffer
 from rlkit.run import Run, RunConfig, RunResult, finished_episodes
 
-__all__ = ["OffPolicyConfig", "OffPolicyRun", "action_bounds", "train_off_policy"]
+__all__ = ["ActorCollection", "OffPolicyConfig", "OffPolicyRun", "action_bounds", "checked_actions",
+           "replay_function_names", "train_off_policy"]
 
 
 @dataclass
@@ -54,6 +55,10 @@ class OffPolicyConfig(RunConfig):
     per_alpha: float = 0.6  # prioritized replay: priority exponent
     per_beta: float = 0.4  # prioritized replay: importance-sampling exponent, annealed to 1 over the run
     normalize_obs: bool = False  # running mean/std observations, applied when a batch is sampled
+    actors: int = 0  # actor processes collecting while the learner learns (0: the learner steps its own envs)
+    engine: str = "process"  # where the actors run: "process" (this machine) or "ray" (pip install 'rlkit[ray]')
+    address: str | None = None  # engine="ray": a running cluster's "host:port" (None: a local Ray)
+    publish_every: int = 100  # gradient steps between two weight broadcasts to the actors
     save_replay: bool = True  # checkpoints hold the replay (else a resumed run refills it first)
     checkpoint_every: int = 50_000  # env steps between checkpoints (when a checkpoint_dir is given)
 
@@ -71,7 +76,35 @@ class OffPolicyConfig(RunConfig):
             out.append(f"n_step={self.n_step} must be at least 1")
         if not 0.0 < self.gamma <= 1.0:
             out.append(f"gamma={self.gamma} must be in (0, 1]")
+        if self.actors < 0 or self.publish_every < 1:
+            out.append(f"actors={self.actors} must be >= 0 and publish_every={self.publish_every} >= 1")
+        if self.engine not in ("process", "ray"):
+            out.append(f"engine={self.engine!r} must be 'process' or 'ray'")
+        if self.address is not None and (self.engine != "ray" or not self.actors):
+            out.append(f"address={self.address!r} is a Ray cluster's: set engine='ray' and actors >= 1")
         return out
+
+
+def checked_actions(action: np.ndarray, low: np.ndarray, high: np.ndarray, num_envs: int) -> np.ndarray:
+    """The action batch clipped to the bounds, or a clear error when it has the wrong shape, NaNs, or leaves
+    the bounds by more than rounding (the learner's collection and every actor process check the same way)."""
+    shape = (num_envs, low.size)
+    if action.shape != shape:
+        raise ValueError(f"the policy returned actions of shape {action.shape}; expected {shape} (one action per env)")
+    if not np.all(np.isfinite(action)):
+        raise ValueError("the policy returned NaN or inf actions: check the actor (a NaN loss or observation "
+                         "earlier makes its weights NaN)")
+    tol = 1e-5 * np.maximum(np.abs(low), np.abs(high)) + 1e-6
+    if np.any(action < low - tol) or np.any(action > high + tol):
+        worst = float(np.max(np.maximum(low - action, action - high)))
+        raise ValueError(f"an action leaves the action bounds [{low.min():g}, {high.max():g}] by {worst:.3g}: "
+                         "clip the exploration noise to the bounds (noisy_action)")
+    return np.clip(action, low, high)
+
+
+def replay_function_names(cfg: OffPolicyConfig) -> tuple[str, ...]:
+    """The student functions the replay side of ``cfg`` calls: notebook 05's n-step sum and PER weights."""
+    return (("n_step_return",) if cfg.n_step > 1 else ()) + (("importance_weights",) if cfg.prioritized else ())
 
 
 def action_bounds(space: gym.Space) -> tuple[np.ndarray, np.ndarray]:
@@ -95,9 +128,12 @@ class OffPolicyRun(Run):
     ``sample`` a normalized batch from it."""
 
     restart_envs_at_checkpoint = False  # an n-step window or an OU noise state must not be cut at every save
+    exploration_noise: Any = None  # a stateful noise (OU) to reset where an episode ends; the trainer sets it
 
-    def prepare(self, cfg: OffPolicyConfig) -> int:
-        """Check the spaces, make the replay (prioritized where asked) and the n-step adder; return obs_dim."""
+    def prepare(self, cfg: OffPolicyConfig, fns: Mapping[str, Callable[..., Any]] | None = None) -> int:
+        """Check the spaces, make the replay (prioritized where asked) and the n-step adder; return obs_dim.
+        ``fns`` holds the resolved ``n_step_return`` / ``importance_weights`` where ``cfg`` needs them."""
+        fns = fns or {}
         obs_space = self.envs.single_observation_space
         if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
             raise ValueError(f"off-policy trainers need flat Box observations, got {obs_space}")
@@ -112,21 +148,25 @@ class OffPolicyRun(Run):
                              "(D4PG uses 5)")
         if cfg.prioritized:
             replay: ReplayBuffer = PrioritizedReplayBuffer(cfg.buffer_size, obs_space.shape, low.shape,
-                                                           alpha=cfg.per_alpha, beta=cfg.per_beta)
+                                                           alpha=cfg.per_alpha, beta=cfg.per_beta,
+                                                           importance_weights=fns.get("importance_weights"))
         else:
             replay = ReplayBuffer(cfg.buffer_size, obs_space.shape, low.shape)
-        self.setup_replay(replay, cfg.n_step, cfg.gamma)
+        self.setup_replay(replay, cfg.n_step, cfg.gamma, fns.get("n_step_return"))
         return int(obs_space.shape[0])
 
-    def setup_replay(self, replay: ReplayBuffer, n_step: int, gamma: float) -> None:
+    def setup_replay(self, replay: ReplayBuffer, n_step: int, gamma: float,
+                     n_step_return: Callable[..., Any] | None = None) -> None:
         """Use ``replay`` and an n-step adder over the run's envs; the action bounds the collection checks."""
         self.replay = replay
-        self.adder = NStepAdder(n_step, gamma, self.config.num_envs)
+        self.adder = NStepAdder(n_step, gamma, self.config.num_envs, n_step_return)
         self.low, self.high = action_bounds(self.envs.single_action_space)
 
     def on_env_restart(self) -> None:
         """A resumed run starts new episodes: the windows of the old ones are gone with their simulators."""
-        self.adder = NStepAdder(self.adder.n, self.adder.gamma, self.config.num_envs)
+        if self.exploration_noise is not None:
+            self.exploration_noise.reset()
+        self.adder = NStepAdder(self.adder.n, self.adder.gamma, self.config.num_envs, self.adder.n_step_return)
 
     def normalized(self, obs: np.ndarray) -> np.ndarray:
         """``obs`` normalized by the running statistics as they are now (unchanged without a normalizer)."""
@@ -157,31 +197,15 @@ class OffPolicyRun(Run):
         out = self.adder.add(obs, action, reward, real_next, terminated, truncated)
         if out is not None:
             self.replay.add(**out)
+        if self.exploration_noise is not None:  # OU noise restarts from 0 with each episode
+            self.exploration_noise.reset(np.asarray(terminated) | np.asarray(truncated))
         self.obs = next_obs
         self.timings["steps"] += self.config.num_envs
         self.timings["policy"] += time.perf_counter() - start - env_time
         return finished_episodes(infos)
 
     def _checked(self, action: np.ndarray) -> np.ndarray:
-        """The action batch, or a clear error when it has the wrong shape, NaNs, or leaves the bounds."""
-        shape = (self.config.num_envs, self.low.size)
-        if action.shape != shape:
-            raise ValueError(
-                f"the policy returned actions of shape {action.shape}; expected {shape} (one action per env)"
-            )
-        if not np.all(np.isfinite(action)):
-            raise ValueError(
-                "the policy returned NaN or inf actions: check the actor (a NaN loss or observation "
-                "earlier makes its weights NaN)"
-            )
-        tol = 1e-5 * np.maximum(np.abs(self.low), np.abs(self.high)) + 1e-6
-        if np.any(action < self.low - tol) or np.any(action > self.high + tol):
-            worst = float(np.max(np.maximum(self.low - action, action - self.high)))
-            raise ValueError(
-                f"an action leaves the action bounds [{self.low.min():g}, {self.high.max():g}] by "
-                f"{worst:.3g}: clip the exploration noise to the bounds (noisy_action)"
-            )
-        return np.clip(action, self.low, self.high)
+        return checked_actions(action, self.low, self.high, self.config.num_envs)
 
     def sample(self, batch_size: int) -> ReplayBatch:
         """A batch from the replay with ``obs`` and ``next_obs`` normalized by the current statistics."""
@@ -191,6 +215,66 @@ class OffPolicyRun(Run):
             batch.next_obs = _normalized_tensor(self.obs_rms, batch.next_obs)
         return batch
 
+
+
+class ActorCollection:
+    """Collection by ``cfg.actors`` actor processes (or Ray actors) instead of the learner's own envs: the
+    chunks they send go through one n-step adder per actor into the learner's replay; the learner publishes
+    its actor's weights (and the normalizer's statistics) every ``publish_every`` gradient steps."""
+
+    def __init__(self, run: OffPolicyRun, agent: Any, cfg: OffPolicyConfig) -> None:
+        from rlkit.offpolicy.actors import ActorPool, ActorSpec
+
+        self.run, self.agent, self.cfg = run, agent, cfg
+        spec = ActorSpec(run.env_id, run.env_kwargs, cfg.num_envs, agent.actor.spec, agent.cfg.exploration_noise,
+                         run.low, run.high, agent.fns["noisy_action"])
+        self.pool = ActorPool(spec, cfg.actors, cfg.seed, engine=cfg.engine, address=cfg.address)
+        self.adders = {i: self._adder() for i in range(cfg.actors)}
+        self.acting = False  # the actors take uniform actions until the warm-up is over
+        self.updates_since_publish = 0
+
+    def _adder(self) -> NStepAdder:
+        return NStepAdder(self.run.adder.n, self.run.adder.gamma, self.cfg.num_envs, self.run.adder.n_step_return)
+
+    def collect(self, random: bool) -> tuple[int, list[tuple[float, int]]]:
+        """The env steps that have arrived from the actors, into the replay; (steps, finished episodes)."""
+        if not random and not self.acting:
+            self.acting = True
+            self.publish()
+        with self.run.timer("env"):
+            chunks = self.pool.collect()
+        for actor in self.pool.restarted_since_last_collect():
+            self.adders[actor] = self._adder()  # the restarted actor's episodes begin anew
+        steps, episodes = 0, []
+        for chunk in chunks:
+            adder = self.adders[chunk.actor]
+            for t in range(len(chunk.reward)):
+                if self.run.obs_rms is not None:
+                    self.run.obs_rms.update(chunk.obs[t])
+                out = adder.add(chunk.obs[t], chunk.action[t], chunk.reward[t], chunk.next_obs[t],
+                                chunk.terminated[t], chunk.truncated[t])
+                if out is not None:
+                    self.run.replay.add(**out)
+            steps += int(chunk.reward.size)
+            episodes += chunk.episodes
+        self.run.timings["steps"] += steps
+        return steps, episodes
+
+    def updated(self, n: int) -> None:
+        """``n`` more gradient steps: publish the weights when ``publish_every`` of them have passed."""
+        self.updates_since_publish += n
+        if self.acting and self.updates_since_publish >= self.cfg.publish_every:
+            self.publish()
+
+    def publish(self) -> None:
+        """The learner's actor (and normalizer statistics) to every actor process."""
+        rms = self.run.obs_rms
+        stats = None if rms is None else (np.asarray(rms.mean), np.asarray(rms.var))
+        self.pool.publish(self.agent.actor.state_dict(), stats, random=False)
+        self.updates_since_publish = 0
+
+    def close(self) -> None:
+        self.pool.close()
 
 
 def _normalized_tensor(rms: Any, x: torch.Tensor) -> torch.Tensor:
@@ -204,18 +288,35 @@ def train_off_policy(run: OffPolicyRun, agent: Any, cfg: OffPolicyConfig, name: 
     ``eval_every`` steps, checkpoint, stop."""
     step = run.resume()
     run.start()
+    actors = ActorCollection(run, agent, cfg) if cfg.actors else None  # else the learner steps its own envs
+    try:
+        return _loop(run, agent, cfg, name, step, actors)
+    finally:
+        if actors is not None:
+            actors.close()
+
+
+def _loop(run: OffPolicyRun, agent: Any, cfg: OffPolicyConfig, name: str, step: int,
+          actors: ActorCollection | None) -> RunResult:
     window: dict[str, list[float]] = {}
     episodes: list[tuple[float, int]] = []
     window_start, window_steps, owed = time.perf_counter(), 0, 0.0
     while not run.finished:
-        episodes += run.collect(agent.act, random=step < cfg.learning_starts)  # uniform actions while warming up
-        step += cfg.num_envs
-        window_steps += cfg.num_envs
+        random = step < cfg.learning_starts  # uniform actions while warming up
+        if actors is None:
+            episodes += run.collect(agent.act, random=random)
+            new = cfg.num_envs
+        else:
+            new, finished = actors.collect(random)
+            episodes += finished
+        before, step = step, step + new
+        window_steps += new
         # update once the warm-up is over and the replay holds learning_starts transitions (a run resumed from a
         # checkpoint without its replay refills it first)
         if step >= cfg.learning_starts and len(run.replay) >= cfg.learning_starts:
             with run.timer("update"):
-                owed += cfg.updates_per_step * cfg.num_envs  # gradient steps due: the update-to-data ratio
+                owed += cfg.updates_per_step * new  # gradient steps due: the update-to-data ratio
+                done = int(owed)
                 while owed >= 1.0:
                     owed -= 1.0
                     if cfg.prioritized:  # beta anneals to 1: the IS correction is exact by the end of the run
@@ -227,8 +328,9 @@ def train_off_policy(run: OffPolicyRun, agent: Any, cfg: OffPolicyConfig, name: 
                         run.replay.update_priorities(batch.indices, priorities)
                     for key, value in stats.items():
                         window.setdefault(key, []).append(value)
-        if (cfg.eval_every and step // cfg.eval_every > (step - cfg.num_envs) // cfg.eval_every) or \
-                step >= cfg.total_steps:
+            if actors is not None:
+                actors.updated(done)
+        if (cfg.eval_every and step // cfg.eval_every > before // cfg.eval_every) or step >= cfg.total_steps:
             scalars = {k: float(sum(v) / len(v)) for k, v in window.items() if v}
             scalars["steps_per_s"] = window_steps / max(time.perf_counter() - window_start, 1e-9)
             run.log(step, episodes, **scalars)

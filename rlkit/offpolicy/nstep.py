@@ -10,6 +10,11 @@ t+m-1, and ``terminated`` says whether the episode TERMINATED at step t+m-1. A t
 ``terminated = False``, so its target bootstraps from the true final observation. n = 1 gives exactly the
 1-step transitions (``discount = gamma``).
 
+The sum itself is the student's ``n_step_return`` (notebook 05), passed by name as every other piece of the
+trainers' math: the adder hands it each emitted window of n steps (rewards and end flags, zero-padded past
+the window's end) and stores the ``(R, discount, done)`` it returns. With n = 1 there is nothing to sum and
+the adder needs no function (``R = r``, ``discount = gamma``): DDPG and TD3 of notebook 04 run without it.
+
 ``NStepAdder`` keeps, for each env, a window of at most n steps of the episode in progress. Each ``add``
 appends one step per env and returns the transitions this step completes:
 
@@ -34,6 +39,7 @@ cut window is a shorter m-step transition that bootstraps.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -51,7 +57,8 @@ def _as_numpy(x: Any) -> np.ndarray:
 class NStepAdder:
     """Per-env windows of the last ``n`` steps that turn 1-step vector-env data into n-step transitions."""
 
-    def __init__(self, n: int, gamma: float, num_envs: int) -> None:
+    def __init__(self, n: int, gamma: float, num_envs: int,
+                 n_step_return: Callable[..., Any] | str | None = None) -> None:
         if int(n) != n or n < 1:
             raise ValueError(f"n must be an integer >= 1 (the number of rewards summed), got {n}; n=1 is 1-step TD")
         if not 0.0 < gamma <= 1.0:
@@ -59,6 +66,11 @@ class NStepAdder:
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs}: pass envs.num_envs")
         self.n, self.gamma, self.num_envs = int(n), float(gamma), int(num_envs)
+        self.n_step_return: Callable[..., Any] | None = None
+        if self.n > 1:  # the student's sum over the window (or the answer key's, where asked for)
+            from rlkit.offpolicy.functions import resolve_functions
+
+            self.n_step_return = resolve_functions("NStepAdder", n_step_return=n_step_return)["n_step_return"]
         self._gamma_pow = self.gamma ** np.arange(self.n + 1, dtype=np.float64)  # gamma^0 ... gamma^n
         self._length = np.zeros(self.num_envs, dtype=np.int64)  # steps pending in each env's window
         # windows, allocated by the first add (which fixes obs and action shapes and dtypes)
@@ -122,7 +134,7 @@ class NStepAdder:
         full = ~ended & (length == self.n)
         # transitions emitted per env: all pending starts at an episode end, the oldest one of a full window
         counts = np.where(ended, length, full.astype(np.int64))
-        out = self._emit(length, counts, terminated=term_arr)
+        out = self._emit(length, counts, terminated=term_arr, ended=ended)
 
         self._length = np.where(ended, 0, np.where(full, self.n - 1, length))  # cleared / oldest step left
         if full.any():  # slide the full windows by one step
@@ -140,11 +152,13 @@ class NStepAdder:
         """
         if self._obs is None or not self._length.any():
             return None
-        out = self._emit(self._length, self._length.copy(), terminated=np.zeros(self.num_envs, dtype=bool))
+        out = self._emit(self._length, self._length.copy(), terminated=np.zeros(self.num_envs, dtype=bool),
+                         ended=np.ones(self.num_envs, dtype=bool))
         self._length = np.zeros(self.num_envs, dtype=np.int64)
         return out
 
-    def _emit(self, length: np.ndarray, counts: np.ndarray, terminated: np.ndarray) -> dict[str, np.ndarray] | None:
+    def _emit(self, length: np.ndarray, counts: np.ndarray, terminated: np.ndarray,
+              ended: np.ndarray) -> dict[str, np.ndarray] | None:
         """The transitions starting at slots ``0 .. counts[e] - 1`` of each env ``e``'s window of ``length[e]``.
 
         Every emitted window ends at the latest step of its env, so that step gives next_obs and terminated.
@@ -156,17 +170,52 @@ class NStepAdder:
         env = np.repeat(np.arange(self.num_envs), counts)  # env of each transition
         start = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)  # its slot t: 0, 1, ...
         m = length[env] - start  # m = min(n, steps until the episode ended): rewards summed
-        k = np.arange(self.n)
-        r = self._reward[env[:, None], np.minimum(start[:, None] + k, self.n - 1)]  # r_{t+k}
-        summed = np.where(k < m[:, None], self._gamma_pow[:-1] * r, 0.0).sum(axis=1)  # R = sum_{k<m} gamma^k r_{t+k}
-        return {
+        out = {
             "obs": self._obs[env, start],  # s_t
             "action": self._action[env, start],  # a_t
-            "reward": summed.astype(np.float32),  # R
             "next_obs": self._next_obs[env].copy(),  # s_{t+m}: the observation after step t+m-1
-            "terminated": terminated[env].copy(),  # the episode terminated at step t+m-1 (truncation: False)
-            "discount": self._gamma_pow[m].astype(np.float32),  # gamma^m
         }
+        if self.n_step_return is None:  # n = 1: the transition is the step itself
+            out["reward"] = self._reward[env, start].astype(np.float32)
+            out["terminated"] = terminated[env].copy()
+            out["discount"] = np.full(total, self.gamma, dtype=np.float32)
+            return out
+        out.update(self._summed(env, start, m, ended=ended[env], terminated=terminated[env]))
+        return out
+
+    def _summed(self, env: np.ndarray, start: np.ndarray, m: np.ndarray, ended: np.ndarray,
+                terminated: np.ndarray) -> dict[str, np.ndarray]:
+        """``reward``, ``terminated``, ``discount`` of the windows, from the student's ``n_step_return``.
+
+        Each window is n steps wide: its m steps, the last flagged terminated or truncated where the episode
+        ended there, then zeros (the next episode's steps are not the window's business).
+        """
+        slot = np.arange(self.n)
+        window_steps = slot[None, :] < m[:, None]  # the steps of the window's own episode; zeros after them
+        rewards = np.where(window_steps, self._reward[env[:, None], np.minimum(start[:, None] + slot, self.n - 1)], 0.0)
+        last = slot == (m - 1)[:, None]  # the window's last step
+        term = last & (ended & terminated)[:, None]  # the episode ended at the window's last step: how
+        trunc = last & (ended & ~terminated)[:, None]
+        got = self.n_step_return(torch.as_tensor(rewards, dtype=torch.float32), torch.as_tensor(term),
+                                 torch.as_tensor(trunc), self.gamma)
+        R, discount, done = _checked_return(got, len(env))
+        return {"reward": R, "terminated": done, "discount": discount}
 
     def __repr__(self) -> str:
         return f"NStepAdder(n={self.n}, gamma={self.gamma}, num_envs={self.num_envs}, pending={self._length.tolist()})"
+
+
+def _checked_return(got: Any, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n_step_return``'s ``(R, discount, done)`` as float32, float32, bool arrays of ``(rows,)``, or a clear error."""
+    if not isinstance(got, tuple | list) or len(got) != 3:
+        raise TypeError(f"n_step_return must return a tuple (R, discount, done), got {type(got).__name__}")
+    out = []
+    for name, value in zip(("R", "discount", "done"), got):
+        arr = _as_numpy(value)
+        if arr.shape != (rows,):
+            raise ValueError(f"n_step_return returned {name} of shape {arr.shape}; expected ({rows},), one value "
+                             "per window (sum over the window's steps, axis 1)")
+        if name != "done" and not np.all(np.isfinite(arr)):
+            raise ValueError(f"n_step_return returned a non-finite {name}")
+        out.append(arr.astype(bool) if name == "done" else arr.astype(np.float32))
+    return out[0], out[1], out[2]

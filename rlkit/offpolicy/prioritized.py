@@ -9,7 +9,8 @@ replay distribution is corrected by importance-sampling weights
 normalized by their maximum so they only ever scale the loss down (max weight 1). beta is annealed from
 about 0.4 to 1 over training by the caller, by setting ``buffer.beta``. New transitions enter at the
 largest priority seen so far (1.0 at the start), so each is sampled at least about once before its TD error
-is known.
+is known. The weights are the student's ``importance_weights`` (notebook 05), passed by name as the
+trainers' other pieces are.
 
 ``SumTree`` stores the p^alpha of every row in the leaves of a complete binary tree whose internal nodes
 hold the sums of their children. The total is the root, and a prefix-sum search goes down the tree in
@@ -19,7 +20,7 @@ little or inconsistent gain, and acme uses uniform replay; it is here so that ca
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -131,7 +132,10 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         alpha: float = 0.6,
         beta: float = 0.4,
         eps: float = 1e-6,
+        importance_weights: Callable[..., Any] | str | None = None,
     ) -> None:
+        from rlkit.offpolicy.functions import resolve_functions
+
         super().__init__(capacity, obs_shape, act_shape, obs_dtype)
         if not (np.isfinite(alpha) and alpha >= 0):
             raise ValueError(f"alpha must be >= 0 (0 is uniform sampling, 0.6 the PER default), got {alpha}")
@@ -139,6 +143,8 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             raise ValueError(f"eps must be >= 0 (it keeps every priority positive, e.g. 1e-6), got {eps}")
         self.alpha, self.eps = float(alpha), float(eps)
         self.beta = beta  # validated by the setter
+        self.importance_weights = resolve_functions(  # the student's (N P(i))^-beta / max, notebook 05
+            "PrioritizedReplayBuffer", importance_weights=importance_weights)["importance_weights"]
         self.tree = SumTree(self.capacity)
         self.max_priority = 1.0  # largest p = |delta| + eps seen; new rows get max_priority^alpha
 
@@ -169,9 +175,8 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         values = (np.arange(b) + rng.random(b)) * (total / b)  # v_i ~ U[i * total / b, (i + 1) * total / b)
         indices = self.tree.find(values)
         probs = self.tree[indices] / total  # P(i) = p_i^alpha / sum_j p_j^alpha
-        weights = (len(self) * probs) ** -self.beta  # w_i = (N * P(i))^-beta
-        weights /= weights.max()  # ... / max_j w_j, so the largest weight is 1
-        return self._batch(indices, weights)
+        weights = self.importance_weights(torch.as_tensor(probs), len(self), self.beta)  # (N P(i))^-beta / max
+        return self._batch(indices, _checked_weights(weights, b))
 
     def update_priorities(self, indices: Any, priorities: Any) -> None:
         """Set p = priority + eps for the rows ``indices`` (priority: |TD error| or per-sample loss, >= 0)."""
@@ -217,3 +222,14 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         leaves[: self.size] = priorities
         self.tree.load_state_dict({"capacity": self.capacity, "leaves": torch.from_numpy(leaves)})
         self.max_priority = float(state["max_priority"])
+
+
+def _checked_weights(weights: Any, rows: int) -> np.ndarray:
+    """``importance_weights``' output as float32 ``(rows,)`` in (0, 1], or a clear error naming what is off."""
+    arr = _as_numpy(weights)
+    if arr.shape != (rows,):
+        raise ValueError(f"importance_weights returned shape {arr.shape}; expected ({rows},), one weight per sample")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0) or np.any(arr > 1 + 1e-5):
+        raise ValueError(f"importance_weights returned weights outside (0, 1] (min {np.nanmin(arr):.3g}, max "
+                         f"{np.nanmax(arr):.3g}): divide (N P(i))^-beta by its maximum")
+    return arr.astype(np.float32)

@@ -437,6 +437,19 @@ CHOICES = {
 _make_answered = answers_form_check("CONCEPTS", CHOICES, "bootstrap")
 
 
+def your_ddpg_checks(exercise: str) -> list[Check]:
+    """This notebook's public checks of the three pieces D4PG reuses, one point each, for notebook 05's "your
+    DDPG pieces from notebook 04" exercise."""
+    return [
+        Check(exercise, "actor_loss", 1, _make_actor_loss,
+              hint="paste your actor_loss from notebook 04 (its exercise 3)."),
+        Check(exercise, "polyak_update", 1, _make_polyak,
+              hint="paste your polyak_update from notebook 04 (its exercise 2)."),
+        Check(exercise, "noisy_action", 1, _make_noisy_action,
+              hint="paste your noisy_action from notebook 04 (its exercise 4)."),
+    ]
+
+
 SUITE = Suite("04_ddpg", [
     Check("ex1_critic_target", "critic_target", 4, _make_critic_target,
           hint="the target is the reward plus the discounted value of the next state, and only a real termination "

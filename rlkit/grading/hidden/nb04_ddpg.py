@@ -24,6 +24,7 @@ from rlkit.course.exercise import (
     Probe,
     ProbeResult,
     Suite,
+    all_of,
     answers_check,
     as_array,
     exported_policy,
@@ -515,6 +516,19 @@ CONCEPTS = {  # question -> (answer, why)
     "q4": ("200", "each update keeps (1 - tau) of the old gap, so after n updates (1 - tau)^n is left: "
                   "0.995^200 = 0.37, about e^-1; the target averages the online net over ~1/tau = 200 updates."),
 }
+
+
+def your_ddpg_checks(exercise: str) -> list[Check]:
+    """This notebook's hidden checks of the three pieces D4PG reuses, one point each, for notebook 05's "your
+    DDPG pieces from notebook 04" exercise."""
+    return [
+        Check(exercise, "ddpg_actor_loss", 1, all_of(_make_actor_loss("value"), _make_actor_loss("gradient"),
+                                                     _make_actor_loss("critic"))),
+        Check(exercise, "ddpg_polyak", 1, all_of(_make_polyak("formula"), _make_polyak("extremes"),
+                                                 _make_polyak("in_place"))),
+        Check(exercise, "ddpg_noisy_action", 1, all_of(_make_noisy("bounds"), _make_noisy("std"),
+                                                       _make_noisy("asymmetric"))),
+    ]
 
 
 SUITE = Suite("04_ddpg", [
