@@ -69,3 +69,19 @@ def test_go2_training_bench_reports_training_against_the_raw_rate():
     assert 0 < out["train_steps_per_s"] < out["raw_steps_per_s"]  # training includes the env, so it is slower
     assert abs(sum(out["time_split"].values()) - 1) < 1e-9 and len(out["rates"]) == 1
     assert any("of the raw env rate" in line for line in lines)
+
+
+def test_actors_bench_measures_collection_and_training_per_actor_count(reference_answers):
+    """`rlkit bench actors` with tiny settings: one collection row per actor count (a positive rate), one
+    D4PG row per trained count, each run's env steps and the learner's update rate reported."""
+    from rlkit.bench import actors_scaling
+
+    lines: list[str] = []
+    rows = actors_scaling(actor_counts=(1,), seconds=0.5, train_actors=(0, 1), train_steps=1_200, write=False,
+                          log=lines.append)
+    assert [(r["kind"], r["actors"]) for r in rows] == [("collection", 1), ("d4pg", 0), ("d4pg", 1)]
+    assert rows[0]["steps_per_s"] > 100  # Pendulum with a 64-64 policy steps thousands of times a second
+    for row in rows[1:]:
+        assert row["wall_s"] > 0 and row["steps_per_s"] > 0 and row["updates_per_s"] > 0
+        assert -2000 < row["final_eval"] <= 0  # Pendulum's returns
+    assert any("collection alone, 1 actor" in line for line in lines)
