@@ -110,7 +110,7 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "smoke": {"train_steps": 12_288, "train_seeds": (0,), "train_eval_every": 6_144, "forward_steps": 12_288,
                   "eval_seconds": 1.5,
                   "video_seconds": 0.2, "lessons": ("no_air_time",), "lesson_steps": 12_288},
-        "grade": {"train_steps": 1_200_000, "train_seeds": (0, 1), "train_eval_every": 200_000, "forward_steps": 0,
+        "grade": {"train_steps": 1_600_000, "train_seeds": (0, 1), "train_eval_every": 200_000, "forward_steps": 0,
                   "eval_seconds": 2.0,
                   "video_seconds": 0.2, "lessons": (), "lesson_steps": 0},
         "full": {"train_steps": 1_200_000, "train_seeds": (0, 1), "train_eval_every": 200_000,

@@ -4,7 +4,7 @@ policy handed back, the library's own functions imported) get no points for what
 
 Two grading runs, two submissions at a time. The ``grade`` budget for the
 solution and the cheats: the grader trains the solution's pieces on the Go2 forward task on 2 seeds of its
-own, at most 1.2M steps each, stopping a seed once its training evaluation tracks within 0.07 m/s; the
+own, at most 1.6M steps each, stopping a seed once its training evaluation tracks within 0.06 m/s; the
 cheats' pieces are stubs, which fail at once. The ``smoke`` budget for the untouched notebook and the
 mutants, whose bugs are in unit checks: in smoke every training check fails (12k steps are far too few to
 walk), so each mutant scores 22 - 5 - what its bug costs.

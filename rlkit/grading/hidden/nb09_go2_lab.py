@@ -211,11 +211,12 @@ def _evaluate(policy: Any, eval_seeds: list[int]) -> float:
 
 # The grader trains, in a kernel of its own, GO2_PPO with the student's PPO functions on the forward commands,
 # observing through the student's observation, rewarded by the student's five terms and WEIGHTS (what
-# train_forward does), and stops a seed early once its training evaluation (20 s) tracks within 0.07 m/s; a
+# train_forward does), and stops a seed early once its training evaluation (20 s) tracks within 0.06 m/s; a
 # seed that never does hands back its best evaluated policy (a seed can peak before the last evaluation).
-# the bar is 0.1 (80 %); 0.07 leaves room for the grader's other start states (0.08 over a 10-s training
-# evaluation stopped a seed that then scored 78 % on the grader's 20 s)
-EARLY_STOP = ("speed_error", "<=", 0.07)
+# the bar is 0.1 (80 %); 0.06 leaves room for the grader's other start states (0.08 over a 10-s training
+# evaluation stopped a seed that then scored 78 % on the grader's 20 s; 0.061 at the last of 1.2M steps
+# stopped one that scored 79 %, on a CPU whose rounding made it learn late: hence 0.06 and 1.6M steps)
+EARLY_STOP = ("speed_error", "<=", 0.06)
 HARNESS = Harness(("observation", *TERMS, "WEIGHTS", *ppo_checks.PPO_FUNCTIONS),
                   setup=ppo_checks.PPO_PIECES_SETUP + f"""
 from dataclasses import replace as _replace
