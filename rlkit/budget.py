@@ -90,6 +90,19 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
                  "eval_episodes": 10, "actor_counts": (1, 2, 3), "measure_seconds": 5.0, "actors_runs": (0, 1, 2),
                  "actors_steps": 6_000},
     },
+    "06_gail": {
+        # train_*: the graded GAIL check (Pendulum-v1 from 4 expert episodes, each seed stops once an evaluation
+        # reaches -200; the reference functions get there in about 60k steps); demo_*: the notebook's own GAIL
+        # runs (none while grading: the grader trains train_seeds itself); bc_*: section 8's behaviour cloning
+        # (Adam steps, the numbers of expert episodes); gp_demo_steps: section 7's discriminators;
+        # eval_episodes: per evaluation in the notebook's own runs
+        "smoke": {"train_steps": 4_096, "train_seeds": (0,), "demo_seeds": (0,), "demo_steps": 4_096,
+                  "eval_episodes": 2, "bc_steps": 100, "bc_episodes": (1,), "gp_demo_steps": 20},
+        "grade": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (), "demo_steps": 0,
+                  "eval_episodes": 1, "bc_steps": 100, "bc_episodes": (1,), "gp_demo_steps": 20},
+        "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2), "demo_steps": 150_000,
+                 "eval_episodes": 10, "bc_steps": 2_000, "bc_episodes": (1, 4, 10, 25), "gp_demo_steps": 500},
+    },
     "08_reward_design_hammer": {
         # train_*: the graded PPO check on the student's terms and weights (rlkit/Hammer-v0 preset; success is
         # measured by the grader); demo_*: the notebook's good-vs-bad runs (none while grading: the grader

@@ -37,6 +37,10 @@ class RolloutBuffer:
     e.g. scaled), ``values`` V_old(s), ``terminated`` and ``truncated`` (0/1 floats, so ``1 - terminated``
     is a mask), ``bootstrap_values`` V(final_obs) on truncated steps (0 elsewhere). Plus ``last_values``
     (shape ``(num_envs,)``): V(s_T) for the observation that follows the last step.
+
+    With ``raw_obs=True`` it also keeps what a learned reward reads (GAIL, AMP): ``raw_obs`` (the observation
+    before any normalization) and ``raw_next_obs`` (the raw observation that followed; at an episode's end the
+    true last one, not the reset's), both ``(num_steps, num_envs, *obs_shape)``; otherwise both are None.
     """
 
     def __init__(
@@ -47,6 +51,7 @@ class RolloutBuffer:
         act_shape: Sequence[int] | int = (),
         device: str | torch.device = "cpu",
         discrete: bool | None = None,
+        raw_obs: bool = False,
     ) -> None:
         if num_steps < 1 or num_envs < 1:
             raise ValueError(f"num_steps and num_envs must be at least 1, got {num_steps} and {num_envs}")
@@ -65,6 +70,8 @@ class RolloutBuffer:
         self.truncated = np.zeros(tn, dtype=np.float32)
         self.bootstrap_values = np.zeros(tn, dtype=np.float32)
         self.last_values = np.zeros(self.num_envs, dtype=np.float32)
+        self.raw_obs = np.zeros((*tn, *self.obs_shape), dtype=np.float32) if raw_obs else None
+        self.raw_next_obs = np.zeros((*tn, *self.obs_shape), dtype=np.float32) if raw_obs else None
         self.pos = 0
         # torch views of the same memory (zero-copy on the CPU); on another device, copies made by tensors().
         self._views = {name: torch.from_numpy(getattr(self, name)) for name in self.field_names}
@@ -98,8 +105,11 @@ class RolloutBuffer:
         terminated: Any,
         truncated: Any,
         bootstrap_values: Any = None,
+        raw_obs: Any = None,
+        raw_next_obs: Any = None,
     ) -> None:
-        """Write one time step for all envs (arrays or CPU tensors with leading dimension ``num_envs``)."""
+        """Write one time step for all envs (arrays or CPU tensors with leading dimension ``num_envs``);
+        ``raw_obs`` and ``raw_next_obs`` are stored where the buffer keeps them (ignored otherwise)."""
         if self.full:
             raise RuntimeError(
                 f"RolloutBuffer is full ({self.num_steps} steps); call reset() before adding a new batch"
@@ -113,6 +123,11 @@ class RolloutBuffer:
         self.terminated[t] = terminated
         self.truncated[t] = truncated
         self.bootstrap_values[t] = 0.0 if bootstrap_values is None else bootstrap_values
+        if self.raw_obs is not None and self.raw_next_obs is not None:
+            if raw_obs is None or raw_next_obs is None:
+                raise ValueError("this RolloutBuffer keeps raw observations: pass raw_obs= and raw_next_obs=")
+            self.raw_obs[t] = raw_obs
+            self.raw_next_obs[t] = raw_next_obs
         self.pos = t + 1
 
     def tensors(self) -> dict[str, torch.Tensor]:

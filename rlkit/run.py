@@ -27,7 +27,7 @@ import copy
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -116,6 +116,7 @@ class RunResult:
     wall_time: float
     timings: dict[str, float]
     config: Any = None
+    extras: dict[str, Any] = field(default_factory=dict)  # what else the trainer learned (GAIL's discriminator)
 
     @property
     def steps_per_s(self) -> float:

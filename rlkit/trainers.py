@@ -25,7 +25,7 @@ class Trainer:
     """One algorithm: where its trainer, config and presets live, and the student functions it takes."""
 
     name: str
-    family: str  # "onpolicy" or "offpolicy"
+    family: str  # "onpolicy", "offpolicy" or "imitation"
     train_path: str  # "module:function", called as train(env_id, config, **functions, progress=..., eval_fn=...)
     config_path: str  # "module:ConfigClass" (a subclass of rlkit.run.RunConfig)
     presets_path: str  # "module:PRESETS", a dict {(algo, env_id): config}
@@ -65,11 +65,16 @@ TRAINERS: dict[str, Trainer] = {
                     "rlkit.offpolicy.presets:PRESETS",
                     ("projected_distribution", "categorical_critic_loss", "n_step_return", "actor_loss",
                      "polyak_update", "noisy_action")),
+    "gail": Trainer("gail", "imitation", "rlkit.imitation.gail:train_gail", "rlkit.imitation.gail:GAILConfig",
+                    "rlkit.imitation.presets:PRESETS",
+                    ("advantages_and_returns", "clipped_surrogate_loss", "value_loss", "discriminator_loss",
+                     "gradient_penalty", "gail_reward")),
 }
 
 
 def get_trainer(name: str) -> Trainer:
-    """The registry entry of ``name`` ('vpg', 'ppo', 'ddpg', 'td3', 'd4pg'), or a KeyError listing the known ones."""
+    """The registry entry of ``name`` ('vpg', 'ppo', 'ddpg', 'td3', 'd4pg', 'gail'), or a KeyError listing the
+    known ones."""
     key = name.lower()
     if key not in TRAINERS:
         raise KeyError(f"no trainer {name!r}; known: {', '.join(sorted(TRAINERS))}")

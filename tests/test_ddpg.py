@@ -184,7 +184,7 @@ def test_td3_and_ddpg_learn_pendulum_over_seeds(reference_answers):
 
 
 def test_registry_and_presets():
-    assert set(TRAINERS) == {"vpg", "ppo", "ddpg", "td3", "d4pg"}
+    assert set(TRAINERS) == {"vpg", "ppo", "ddpg", "td3", "d4pg", "gail"}
     assert isinstance(preset("td3", "Pendulum-v1"), TD3Config)
     assert preset("ddpg", "Pendulum-v1", seed=4).seed == 4
     with pytest.raises(KeyError, match=r"no preset for td3/Nope-v0; known: .*ddpg/Pendulum-v1"):

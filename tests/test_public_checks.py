@@ -140,6 +140,8 @@ REFUSED = "this is the reference implementation from rlkit.answer_key, not yours
     ("04_ddpg", "ex5_td3", "from rlkit.answer_key.dpg_math import smoothed_target_action"),
     ("05_d4pg", "ex2_projection", "from rlkit.answer_key.dpg_math import projected_distribution"),
     ("05_d4pg", "ex4_n_step", "from rlkit.answer_key.dpg_math import n_step_return"),
+    ("06_gail", "ex2_discriminator_loss", "from rlkit.answer_key.imitation_math import discriminator_loss"),
+    ("06_gail", "ex5_gradient_penalty", "from rlkit.answer_key.imitation_math import gradient_penalty"),
     (GO2, "ex2_observation", "from rlkit.answer_key.go2 import observation"),
     (GO2, "ex4_gait_terms", "from rlkit.answer_key.go2 import foot_clearance"),
     ("08_reward_design_hammer", "ex1_progress_terms", "from rlkit.answer_key.hammer_rewards import lift_reward"),
@@ -194,6 +196,7 @@ FORM_CHECKS = [("01_spinning_up_concepts", "ex7_taxonomy", "ANSWERS", "model-bas
                ("03_ppo", "ex5_diagnoses", "DIAGNOSES", "healthy"),
                ("04_ddpg", "ex7_concepts", "CONCEPTS", "reward-only"),
                ("05_d4pg", "ex7_concepts", "CONCEPTS", "half"),
+               ("06_gail", "ex8_concepts", "CONCEPTS", "1"),
                ("08_reward_design_hammer", "ex6_hacking", "HACKING", "align"),
                (GO2, "ex6_hacking", "HACKING", "healthy")]
 

@@ -32,10 +32,17 @@ import numpy as np
 import torch
 from torch import nn
 
-from rlkit.imitation.functions import OBJECTIVES, checked_loss, checked_reward, resolve_functions
+from rlkit.imitation.functions import (
+    GRADIENT_PENALTY_FIX,
+    OBJECTIVES,
+    checked_loss,
+    checked_reward,
+    resolve_functions,
+)
 from rlkit.nets import _activation_name, mlp
 from rlkit.normalizer import RunningMeanStd
 from rlkit.run import torch_settings
+from rlkit.seeding import generator_state, set_generator_state
 
 __all__ = [
     "Discriminator",
@@ -301,10 +308,11 @@ class DiscriminatorTrainer:
             return expert.new_zeros(())
         name = self.names["penalty"]
         if name == "amp_gradient_penalty":  # on the reference samples only, (w_gp / 2) E ||grad||^2
-            return checked_loss(self._penalty(self.discriminator, expert, w_gp=self.gp_weight), name)
+            return checked_loss(self._penalty(self.discriminator, expert, w_gp=self.gp_weight), name,
+                                GRADIENT_PENALTY_FIX)
         points = interpolates(expert, policy, self.generator)  # GAIL: between expert and policy samples
         return self.gp_weight * checked_loss(
-            self._penalty(self.discriminator, points, target_norm=self.gp_target_norm), name)
+            self._penalty(self.discriminator, points, target_norm=self.gp_target_norm), name, GRADIENT_PENALTY_FIX)
 
     def update(self, expert: Any, policy: Any, n_steps: int = 1) -> dict[str, float]:
         """``n_steps`` discriminator steps on equal-sized batches drawn from the ``expert`` and ``policy``
@@ -378,10 +386,12 @@ class DiscriminatorTrainer:
     # -------------------------------------------------------------- checkpoints
 
     def state_dict(self) -> dict[str, Any]:
-        """The discriminator, the optimizer, the normalizer and the replay (``torch.load(weights_only=True)``-safe)."""
+        """The discriminator, the optimizer, the normalizer, the replay and the batch/interpolation draws' RNG
+        states (``torch.load(weights_only=True)``-safe): a resumed run draws the same batches."""
         return {"discriminator": self.discriminator.state_dict(), "optimizer": self.optimizer.state_dict(),
                 "normalizer": None if self.normalizer is None else self.normalizer.state_dict(),
-                "replay": None if self.replay is None else self.replay.state_dict(), "updates": self.updates}
+                "replay": None if self.replay is None else self.replay.state_dict(), "updates": self.updates,
+                "rng": generator_state(self.rng), "generator": self.generator.get_state()}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.discriminator.load_state_dict(state["discriminator"])
@@ -393,3 +403,7 @@ class DiscriminatorTrainer:
         if state.get("replay") is not None and self.replay is not None:
             self.replay.load_state_dict(state["replay"])
         self.updates = int(state.get("updates", 0))
+        if state.get("rng") is not None:
+            set_generator_state(self.rng, state["rng"])
+        if state.get("generator") is not None:
+            self.generator.set_state(state["generator"])

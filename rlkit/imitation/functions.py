@@ -18,7 +18,8 @@ from typing import Any
 
 from rlkit.resolve import missing_functions_message, resolve
 
-__all__ = ["NOTEBOOK", "OBJECTIVES", "REFERENCE_MODULE", "checked_loss", "checked_reward", "resolve_functions"]
+__all__ = ["GRADIENT_PENALTY_FIX", "NOTEBOOK", "OBJECTIVES", "REFERENCE_MODULE", "checked_loss", "checked_reward",
+           "resolve_functions"]
 
 REFERENCE_MODULE = "rlkit.answer_key.imitation_math"
 NOTEBOOK = {  # where a student writes each function
@@ -59,8 +60,14 @@ def resolve_functions(trainer: str, **functions: Callable[..., Any] | None) -> d
     return resolve(names, functions, REFERENCE_MODULE, trainer, explain=missing_functions_message(trainer, NOTEBOOK))
 
 
-def checked_loss(out: Any, name: str) -> Any:
-    """A student's loss as a finite scalar torch tensor that carries gradient, or a clear error."""
+GRADIENT_PENALTY_FIX = ("take the gradient of the discriminator's outputs with respect to its inputs with "
+                        "torch.autograd.grad(..., create_graph=True), so that the penalty stays differentiable and "
+                        "can train the discriminator's weights")
+
+
+def checked_loss(out: Any, name: str, no_gradient_fix: str | None = None) -> Any:
+    """A student's loss as a finite scalar torch tensor that carries gradient, or a clear error (``no_gradient_fix``
+    replaces the generic advice when the tensor has no gradient)."""
     import torch
 
     if not isinstance(out, torch.Tensor):
@@ -68,8 +75,9 @@ def checked_loss(out: Any, name: str) -> Any:
     if out.numel() != 1:
         raise ValueError(f"{name} returned shape {tuple(out.shape)}; a loss is a scalar: take the .mean()")
     if not out.requires_grad:
-        raise ValueError(f"{name} returned a tensor without gradient: compute it from the discriminator's "
-                         "outputs with torch operations (no .item(), .detach() or numpy in between)")
+        fix = no_gradient_fix or ("compute it from the discriminator's outputs with torch operations (no .item(), "
+                                  ".detach() or numpy in between)")
+        raise ValueError(f"{name} returned a tensor without gradient: {fix}")
     if not bool(torch.isfinite(out).all()):
         raise ValueError(f"{name} returned NaN or inf (use the logits with BCE-with-logits / softplus, never "
                          "the log of a sigmoid)")

@@ -31,7 +31,14 @@ from torch import nn
 from rlkit.logger import Logger
 from rlkit.normalizer import RewardScaler, RunningMeanStd
 from rlkit.onpolicy.functions import checked_targets, resolve_functions
-from rlkit.onpolicy.rollout import OnPolicyResult, TrainingRun, make_actor_critic, make_buffer, torch_settings
+from rlkit.onpolicy.rollout import (
+    OnPolicyResult,
+    RewardModel,
+    TrainingRun,
+    make_actor_critic,
+    make_buffer,
+    torch_settings,
+)
 from rlkit.onpolicy.values import explained_variance
 from rlkit.run import RunConfig
 
@@ -99,6 +106,7 @@ def train_ppo(
     progress: bool = True,
     env_kwargs: dict[str, Any] | None = None,
     eval_fn: Callable[[nn.Module, RunningMeanStd | None], Mapping[str, float]] | None = None,
+    reward_model: RewardModel | None = None,
 ) -> PPOResult:
     """Train PPO on ``env_id`` (Discrete or Box actions) and return the nets, normalizer and eval curve.
 
@@ -112,6 +120,8 @@ def train_ppo(
     answer key's where installed, see :mod:`rlkit.resolve`). ``env_kwargs`` go to the env
     factories (e.g. ``config`` and ``observation_fn`` of a ``"go2:..."`` env); ``eval_fn(actor, obs_rms)``
     returns the task's own measures (e.g. success rate), logged and kept in the history at every evaluation.
+    ``reward_model`` (GAIL, AMP: :class:`~rlkit.onpolicy.rollout.RewardModel`) replaces the env's rewards
+    after each rollout with its own; the env's true return is still what is logged, evaluated and stopped on.
     """
     cfg = config or PPOConfig()
     fns = resolve_functions("train_ppo", advantages_and_returns=advantages_and_returns,
@@ -125,10 +135,11 @@ def train_ppo(
         obs_shape = run.envs.single_observation_space.shape
         obs_rms = RunningMeanStd(obs_shape) if cfg.normalize_obs else None
         reward_scaler = RewardScaler(cfg.gamma) if cfg.normalize_reward else None
-        buffer = make_buffer(run.envs, cfg.num_steps)
+        buffer = make_buffer(run.envs, cfg.num_steps, raw_obs=reward_model is not None)
         num_updates = max(cfg.total_steps // cfg.batch_size, 1)
 
-        run.attach(actor, critic, obs_rms, reward_scaler, optimizer=optimizer)  # what rollouts use and checkpoints save
+        run.attach(actor, critic, obs_rms, reward_scaler, reward_model,
+                   optimizer=optimizer)  # what rollouts use and checkpoints save
         step = run.resume()  # 0, or the step of the newest checkpoint in checkpoint_dir
         run.start()  # evaluate the initial policy
         update = step // cfg.batch_size
@@ -137,7 +148,7 @@ def train_ppo(
             if cfg.anneal_lr and cfg.desired_kl is None:
                 optimizer.param_groups[0]["lr"] = (1.0 - update / num_updates) * cfg.learning_rate
 
-            # 1. Rollout: T steps of N envs with the current policy.
+            # 1. Rollout: T steps of N envs with the current policy (and a reward model's rewards, if any).
             episodes = run.rollout(buffer)
 
             # 2. Advantages: GAE(gamma, lambda), V(final_obs) bootstrapping truncated steps.
@@ -155,7 +166,7 @@ def train_ppo(
             stats["explained_variance"] = explained_variance(buffer.values, returns)
             stats["learning_rate"] = optimizer.param_groups[0]["lr"]
             stats["steps_per_s"] = cfg.batch_size / (time.perf_counter() - iteration_start)
-            run.log(step, episodes, **stats)
+            run.log(step, episodes, **stats, **run.reward_stats)
             run.end_of_update(step, last=update == num_updates)  # evaluate, checkpoint, stop when done or solved
         return run.finish(step)
 

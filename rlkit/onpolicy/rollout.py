@@ -15,7 +15,7 @@ runs; the episodes in progress there are cut and bootstrapped like a time-limit 
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
@@ -29,6 +29,7 @@ from rlkit.run import Run, RunResult, finished_episodes, torch_settings
 
 __all__ = [
     "OnPolicyResult",
+    "RewardModel",
     "TrainingRun",
     "collect_rollout",
     "make_actor_critic",
@@ -55,8 +56,8 @@ def make_actor_critic(
     return actor, Critic(obs_dim, hidden, activation)
 
 
-def make_buffer(envs: gym.vector.VectorEnv, num_steps: int) -> RolloutBuffer:
-    """A RolloutBuffer shaped for ``num_steps`` steps of ``envs``."""
+def make_buffer(envs: gym.vector.VectorEnv, num_steps: int, raw_obs: bool = False) -> RolloutBuffer:
+    """A RolloutBuffer shaped for ``num_steps`` steps of ``envs`` (``raw_obs``: keep the raw (s, s') too)."""
     act_space = envs.single_action_space
     return RolloutBuffer(
         num_steps,
@@ -64,6 +65,7 @@ def make_buffer(envs: gym.vector.VectorEnv, num_steps: int) -> RolloutBuffer:
         envs.single_observation_space.shape,
         act_space.shape,
         discrete=isinstance(act_space, gym.spaces.Discrete),
+        raw_obs=raw_obs,
     )
 
 
@@ -118,8 +120,10 @@ def collect_rollout(
     episodes: list[tuple[float, int]] = []
     env_time = 0.0
     buffer.reset()
+    keep_raw = buffer.raw_obs is not None
     with torch.inference_mode():
         while not buffer.full:
+            raw_obs = obs
             if obs_rms is not None:
                 obs_rms.update(obs)  # running mean / variance of raw observations
                 obs = obs_rms.normalize(obs)  # o <- clip((o - mu) / sigma, -10, 10)
@@ -133,6 +137,12 @@ def collect_rollout(
             next_obs, reward, terminated, truncated, infos = envs.step(env_action)
             env_time += time.perf_counter() - start
 
+            raw_next_obs = None
+            if keep_raw:  # s' of each step: at an episode's end the true last observation, not the reset's
+                raw_next_obs = np.array(next_obs, dtype=np.float32)
+                ended = terminated | truncated
+                if ended.any():
+                    raw_next_obs[ended] = np.stack(infos["final_obs"][ended])
             bootstrap = None
             cut = truncated & ~terminated
             if cut.any():  # time limit: s_{t+1} is the true last obs, already replaced by the reset obs
@@ -143,7 +153,8 @@ def collect_rollout(
                 bootstrap[cut] = critic(_as_float32(final_obs)).numpy()  # V(final_obs)
             if reward_scaler is not None:
                 reward = reward_scaler.scale(reward, terminated | truncated)  # r / std(discounted return)
-            buffer.add(obs, action.numpy(), log_prob.numpy(), reward, value.numpy(), terminated, truncated, bootstrap)
+            buffer.add(obs, action.numpy(), log_prob.numpy(), reward, value.numpy(), terminated, truncated, bootstrap,
+                       raw_obs, raw_next_obs)
             episodes += finished_episodes(infos)
             obs = next_obs
 
@@ -155,6 +166,23 @@ def collect_rollout(
 
 
 OnPolicyResult = RunResult  # what VPG and PPO return (see rlkit.run.RunResult)
+
+
+@runtime_checkable
+class RewardModel(Protocol):
+    """A learned reward that takes the env's place in on-policy training (GAIL, AMP).
+
+    After each rollout, ``relabel(buffer)`` reads the batch (``raw_obs``, ``actions``, ``raw_next_obs``, and
+    ``rewards``, which then hold the env's own unscaled rewards), trains what it learns (a discriminator) and
+    returns the rewards to train on, ``(num_steps, num_envs)``, plus statistics to log. The env's true return
+    still drives the logged episode returns, evaluation and early stops. It is checkpointed with the run.
+    """
+
+    def relabel(self, buffer: RolloutBuffer) -> tuple[np.ndarray, dict[str, float]]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
 
 
 class TrainingRun(Run):
@@ -170,6 +198,8 @@ class TrainingRun(Run):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.reward_scaler: RewardScaler | None = None
+        self.reward_model: RewardModel | None = None
+        self.reward_stats: dict[str, float] = {}  # the reward model's statistics of the last rollout
 
     def attach(  # type: ignore[override]
         self,
@@ -177,21 +207,42 @@ class TrainingRun(Run):
         critic: nn.Module,
         obs_rms: RunningMeanStd | None,
         reward_scaler: RewardScaler | None,
+        reward_model: RewardModel | None = None,
         **optimizers: torch.optim.Optimizer,
     ) -> None:
         """Register what the rollout uses and what a checkpoint saves (``None`` normalizers are skipped)."""
-        super().attach(actor, obs_rms, critic=critic, reward_scaler=reward_scaler, **optimizers)
-        self.reward_scaler = reward_scaler
+        if reward_model is not None and not isinstance(reward_model, RewardModel):
+            raise TypeError(f"reward_model must have relabel(buffer), state_dict() and load_state_dict() (a "
+                            f"rlkit.onpolicy.rollout.RewardModel), got {type(reward_model).__name__}")
+        super().attach(actor, obs_rms, critic=critic, reward_scaler=reward_scaler, reward_model=reward_model,
+                       **optimizers)
+        self.reward_scaler, self.reward_model = reward_scaler, reward_model
 
     def rollout(self, buffer: RolloutBuffer) -> list[tuple[float, int]]:
-        """:func:`collect_rollout` from the current observation; returns the episodes that finished."""
+        """:func:`collect_rollout` from the current observation; returns the episodes that finished.
+
+        With a reward model the stored rewards are then replaced by its own (scaled by the reward scaler,
+        step by step, as the env's would have been); its statistics go to ``reward_stats``."""
         assert self.actor is not None and self.critic is not None, "call attach() first"
         start, env_before = time.perf_counter(), self.timings["env"]
+        scaler = self.reward_scaler if self.reward_model is None else None
         self.obs, episodes = collect_rollout(
-            self.envs, self.obs, self.actor, self.critic, buffer, self.obs_rms, self.reward_scaler, self.timings
+            self.envs, self.obs, self.actor, self.critic, buffer, self.obs_rms, scaler, self.timings
         )
         self.timings["policy"] += time.perf_counter() - start - (self.timings["env"] - env_before)
         self.timings["steps"] += buffer.batch_size
+        if self.reward_model is not None:
+            with self.timer("reward_model"):
+                rewards, self.reward_stats = self.reward_model.relabel(buffer)
+                rewards = np.asarray(rewards, dtype=np.float32)
+                if rewards.shape != buffer.rewards.shape or not np.isfinite(rewards).all():
+                    raise ValueError(f"the reward model returned rewards of shape {rewards.shape} (finite: "
+                                     f"{bool(np.isfinite(rewards).all())}); expected finite "
+                                     f"{buffer.rewards.shape} (num_steps, num_envs)")
+                if self.reward_scaler is not None:
+                    dones = (buffer.terminated + buffer.truncated) > 0
+                    rewards = np.stack([self.reward_scaler.scale(r, d) for r, d in zip(rewards, dones)])
+                buffer.rewards[:] = rewards
         return episodes
 
     def on_env_restart(self) -> None:

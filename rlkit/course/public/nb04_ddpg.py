@@ -16,6 +16,7 @@ import numpy as np
 
 from rlkit.budget import Budget
 from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, answers_form_check, as_array
+from rlkit.course.public.preset_training import preset_training_check
 
 HELPERS = "__import__('rlkit.course.public.nb04_ddpg', fromlist=['target_outputs'])"
 
@@ -398,31 +399,10 @@ def _make_smoothing(rng: np.random.Generator, budget: Budget):
 
 # ---------------------------------------------------------------- ex6: TD3 with your functions
 
-TRAIN_ENV = "Pendulum-v1"
-THRESHOLD = -200.0
-TRAIN_PROBE = ("run_td3('Pendulum-v1', __import__('rlkit.trainers', fromlist=['preset']).preset('td3', 'Pendulum-v1', "
-               "total_steps=inputs['steps'], seed=inputs['seed'], stop_at_return=-200.0), progress=False).export()")
-
-
-def _make_training(rng: np.random.Generator, budget: Budget):
-    steps = int(budget.train_steps)
-
-    def verify(results: list[ProbeResult]) -> Outcome:
-        value = results[0].value
-        if not isinstance(value, dict) or not {"spec", "state_dict", "history"} <= set(value):
-            return Outcome.failed("run_td3 must return train_td3's result (its .export() has spec, state_dict, "
-                                  "history).")
-        returns = as_array(value["history"].get("eval_return"))
-        if returns is None or returns.size == 0:
-            return Outcome.failed("the run has no evaluations in its history.")
-        if steps >= 10_000 and returns.max() < -400:
-            return Outcome.failed(f"after {steps:,} steps the best eval return is {returns.max():.0f}; TD3 reaches "
-                                  "about -150 on Pendulum-v1 within 10k steps. Check the logged critic loss and "
-                                  "q_mean, then the exercises' self-checks.")
-        return Outcome.passed(f"best eval return {returns.max():.0f} after {int(value['history']['env_steps'][-1]):,} "
-                              "env steps", show_on_pass=steps >= 10_000)
-
-    return [Probe(TRAIN_PROBE, {"steps": steps, "seed": 0})], verify
+_make_training = preset_training_check(
+    "run_td3", "td3", "Pendulum-v1", stop_at=-200.0, judged_from=10_000, floor=-400.0,
+    advice="TD3 reaches about -150 on Pendulum-v1 within 10k steps. Check the logged critic loss and q_mean, then "
+           "the exercises' self-checks.")
 
 
 # ---------------------------------------------------------------- ex7: concepts

@@ -19,7 +19,6 @@ import torch
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
-    Harness,
     Outcome,
     Probe,
     ProbeResult,
@@ -27,10 +26,9 @@ from rlkit.course.exercise import (
     all_of,
     answers_check,
     as_array,
-    exported_policy,
-    seeds_training_check,
 )
 from rlkit.course.public.nb04_ddpg import HELPERS, repeated
+from rlkit.grading.hidden.preset_training import preset_training
 
 # ---------------------------------------------------------------- ex1 and ex5: the targets
 
@@ -478,28 +476,9 @@ def _make_smoothing(kind: str):
 THRESHOLD = -200.0
 REFERENCE_CURVE = "curves/td3_Pendulum-v1.csv"
 
-# What train_td3 takes by name (td3_target may use critic_target: the pieces bring it along).
-TD3_FUNCTIONS = ("td3_target", "smoothed_target_action", "noisy_action", "polyak_update", "actor_loss")
-TD3_PIECES_SETUP = "_TD3 = {" + ", ".join(f"{name!r}: {name}" for name in TD3_FUNCTIONS) + "}\n"
-
-# The grader trains, in kernels of its own, TD3 with the student's functions (what run_td3 does): the Pendulum
-# preset, stopped once an evaluation reaches the bar (else the best evaluation's policy is handed back).
-HARNESS = Harness(TD3_FUNCTIONS, setup=TD3_PIECES_SETUP + """
-from rlkit.offpolicy import train_td3 as _train_td3
-from rlkit.trainers import preset as _preset
-
-
-def _train(seed, steps):
-    config = _preset("td3", "Pendulum-v1", total_steps=steps, seed=seed, stop_at_return=-200.0,
-                     keep_best_metric=("eval_return", "max"))
-    return _train_td3("Pendulum-v1", config, progress=False, **_TD3)
-""", workers=2)
-TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps']).export()"
-
-_make_training = seeds_training_check(
-    TRAIN_RECIPE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
-    lambda value: exported_policy(value, "run_td3"), "Pendulum-v1", THRESHOLD, REFERENCE_CURVE,
-    seeds=lambda budget: budget.train_seeds, harness=HARNESS)
+# The grader trains, in kernels of its own, TD3 with the student's functions (td3_target may use critic_target:
+# the pieces bring it along): the Pendulum preset, each seed stopped once an evaluation reaches the bar.
+_make_training = preset_training("td3", "Pendulum-v1", THRESHOLD, REFERENCE_CURVE, "run_td3")
 
 
 # ---------------------------------------------------------------- ex7: concepts

@@ -17,19 +17,16 @@ import numpy as np
 from rlkit.budget import Budget
 from rlkit.course.exercise import (
     Check,
-    Harness,
     Outcome,
     Probe,
     ProbeResult,
     Suite,
     answers_check,
     as_array,
-    exported_policy,
-    seeds_training_check,
 )
 from rlkit.course.public.nb05_d4pg import HELPERS
 from rlkit.grading.hidden import nb04_ddpg
-from rlkit.trainers import get_trainer
+from rlkit.grading.hidden.preset_training import preset_training
 
 # ---------------------------------------------------------------- ex2: the projection
 
@@ -291,28 +288,9 @@ def _make_weights(kind: str):
 THRESHOLD = -200.0
 REFERENCE_CURVE = "curves/d4pg-ablation_Pendulum-v1.csv"
 
-D4PG_FUNCTIONS = get_trainer("d4pg").functions  # what train_d4pg takes by name for the preset
-D4PG_PIECES_SETUP = "_D4PG = {" + ", ".join(f"{name!r}: {name}" for name in D4PG_FUNCTIONS) + "}\n"
-
-# The grader trains, in kernels of its own, D4PG with the student's functions (what run_d4pg does): the
-# Pendulum preset (51 atoms, 5-step returns, uniform replay), stopped once an evaluation reaches the bar (else
-# the best evaluation's policy is handed back).
-HARNESS = Harness(D4PG_FUNCTIONS, setup=D4PG_PIECES_SETUP + """
-from rlkit.offpolicy import train_d4pg as _train_d4pg
-from rlkit.trainers import preset as _preset
-
-
-def _train(seed, steps):
-    config = _preset("d4pg", "Pendulum-v1", total_steps=steps, seed=seed, stop_at_return=-200.0,
-                     keep_best_metric=("eval_return", "max"))
-    return _train_d4pg("Pendulum-v1", config, progress=False, **_D4PG)
-""", workers=2)
-TRAIN_RECIPE = "_train(inputs['seed'], inputs['steps']).export()"
-
-_make_training = seeds_training_check(
-    TRAIN_RECIPE, lambda budget, seed: {"steps": int(budget.train_steps), "seed": seed},
-    lambda value: exported_policy(value, "run_d4pg"), "Pendulum-v1", THRESHOLD, REFERENCE_CURVE,
-    seeds=lambda budget: budget.train_seeds, harness=HARNESS)
+# The grader trains, in kernels of its own, D4PG with the student's six functions: the Pendulum preset (51 atoms,
+# 5-step returns, uniform replay), each seed stopped once an evaluation reaches the bar.
+_make_training = preset_training("d4pg", "Pendulum-v1", THRESHOLD, REFERENCE_CURVE, "run_d4pg")
 
 
 # ---------------------------------------------------------------- ex7: concepts
