@@ -3,6 +3,7 @@
 training takes the answer key's functions).
 
     python -m rlkit.imitation.experts td3 Pendulum-v1            # rlkit/pendulum/expert-v0, 25 episodes
+    python -m rlkit.imitation.experts td3 HalfCheetah-v5         # rlkit/halfcheetah/expert-v0, 25 episodes
 
 Nothing can be downloaded, so this is where the demonstrations of notebooks 06 and 07 come from. The
 dataset's ``metadata.json`` (under ``"rlkit"``) and the manifest entry both say which policy made it (the
@@ -23,8 +24,15 @@ from rlkit.imitation.demos import load_demos, record_dataset, register_dataset
 __all__ = ["EXPERTS", "expert_dataset_id", "make_expert_dataset"]
 
 RECORD_SEED = 20_000  # episode i of a dataset is reset with 20_000 + i: disjoint from training and EVAL_SEEDS
-EXPERTS: dict[tuple[str, str], dict[str, Any]] = {  # (algo, env_id) -> how its dataset is made
+# (algo, env_id) -> how its dataset is made: the preset with ``overrides``, trained from ``train_seed``; the best
+# evaluated policy is recorded (keep_best_metric). The locomotion experts: TD3 with 128-128 nets for 200k steps,
+# about 20 minutes on one core (HalfCheetah-v5: 5,190 at 180k steps in the first measurement, README "Speed").
+_LOCOMOTION_EXPERT = {"hidden": (128, 128), "total_steps": 200_000, "eval_every": 20_000,
+                      "keep_best_metric": ("eval_return", "max")}
+EXPERTS: dict[tuple[str, str], dict[str, Any]] = {
     ("td3", "Pendulum-v1"): {"dataset_id": "rlkit/pendulum/expert-v0", "n_episodes": 25, "train_seed": 0},
+    ("td3", "HalfCheetah-v5"): {"dataset_id": "rlkit/halfcheetah/expert-v0", "n_episodes": 25, "train_seed": 0,
+                                "overrides": _LOCOMOTION_EXPERT},
 }
 
 
@@ -47,7 +55,7 @@ def make_expert_dataset(algo: str, env_id: str, *, progress: bool = False, regis
     spec = EXPERTS[(algo, env_id)]
     dataset_id, n_episodes, train_seed = spec["dataset_id"], spec["n_episodes"], spec["train_seed"]
     trainer = get_trainer(algo)
-    cfg = preset(algo, env_id, seed=train_seed)
+    cfg = preset(algo, env_id, seed=train_seed, **spec.get("overrides", {}))
     start = time.perf_counter()
     result = trainer.train(env_id, cfg, progress=progress, **{name: "reference" for name in trainer.functions})
     train_s = time.perf_counter() - start
