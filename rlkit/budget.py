@@ -103,6 +103,19 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         "full": {"train_steps": 200_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2), "demo_steps": 150_000,
                  "eval_episodes": 10, "bc_steps": 2_000, "bc_episodes": (1, 4, 10, 25), "gp_demo_steps": 500},
     },
+    "07_amp": {
+        # train_*: the graded AMP check (the grader trains the student's pieces on the trot clip, stops a seed once
+        # its training evaluation scores 82, and scores the policy itself); check_steps: the notebook's self-check
+        # of run_amp (a short run that proves the wiring); demo_steps: the notebook's own trot run on the
+        # dashboard (none while grading); eval_seconds: its evaluations and those of the data/ policies;
+        # clip_seconds, video_seconds: the clips played back and each policy's video
+        "smoke": {"train_steps": 12_288, "train_seeds": (0,), "train_eval_every": 6_144, "check_steps": 6_144,
+                  "demo_steps": 12_288, "eval_seconds": 1.5, "clip_seconds": 0.2, "video_seconds": 0.2},
+        "grade": {"train_steps": 2_000_000, "train_seeds": (0,), "train_eval_every": 250_000, "check_steps": 6_144,
+                  "demo_steps": 0, "eval_seconds": 1.5, "clip_seconds": 0.2, "video_seconds": 0.2},
+        "full": {"train_steps": 2_000_000, "train_seeds": (0,), "train_eval_every": 250_000, "check_steps": 12_288,
+                 "demo_steps": 2_000_000, "eval_seconds": 20.0, "clip_seconds": 2.0, "video_seconds": 4.0},
+    },
     "08_reward_design_hammer": {
         # train_*: the graded PPO check on the student's terms and weights (rlkit/Hammer-v0 preset; success is
         # measured by the grader); demo_*: the notebook's good-vs-bad runs (none while grading: the grader

@@ -142,6 +142,7 @@ REFUSED = "this is the reference implementation from rlkit.answer_key, not yours
     ("05_d4pg", "ex4_n_step", "from rlkit.answer_key.dpg_math import n_step_return"),
     ("06_gail", "ex2_discriminator_loss", "from rlkit.answer_key.imitation_math import discriminator_loss"),
     ("06_gail", "ex5_gradient_penalty", "from rlkit.answer_key.imitation_math import gradient_penalty"),
+    ("07_amp", "ex4_amp_gradient_penalty", "from rlkit.answer_key.imitation_math import amp_gradient_penalty"),
     (GO2, "ex2_observation", "from rlkit.answer_key.go2 import observation"),
     (GO2, "ex4_gait_terms", "from rlkit.answer_key.go2 import foot_clearance"),
     ("08_reward_design_hammer", "ex1_progress_terms", "from rlkit.answer_key.hammer_rewards import lift_reward"),
@@ -197,6 +198,7 @@ FORM_CHECKS = [("01_spinning_up_concepts", "ex7_taxonomy", "ANSWERS", "model-bas
                ("04_ddpg", "ex7_concepts", "CONCEPTS", "reward-only"),
                ("05_d4pg", "ex7_concepts", "CONCEPTS", "half"),
                ("06_gail", "ex8_concepts", "CONCEPTS", "1"),
+               ("07_amp", "ex8_concepts", "CONCEPTS", "0.5"),
                ("08_reward_design_hammer", "ex6_hacking", "HACKING", "align"),
                (GO2, "ex6_hacking", "HACKING", "healthy")]
 

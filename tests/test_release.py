@@ -275,7 +275,7 @@ def test_release_leaves_out_every_instructor_only_path(tmp_path, monkeypatch):
 
 PLANTED = "rlkit.planted_answer_key."  # a copy of the answer key planted in the edition: the search must find it
 # the notebooks whose function exercises have reference versions in rlkit/answer_key/
-ANSWERED = ("02_policy_gradient", "03_ppo", "04_ddpg", "05_d4pg", "06_gail", "08_reward_design_hammer",
+ANSWERED = ("02_policy_gradient", "03_ppo", "04_ddpg", "05_d4pg", "06_gail", "07_amp", "08_reward_design_hammer",
             "09_go2_lab")
 
 

@@ -1,7 +1,8 @@
 """Reference solutions of the Go2 lab's observation and five reward terms (notebook 09; instructor-only).
 
 Students write ``observation(state)`` (the 48-D layout of legged_gym / Playground) and the terms
-``tracking_lin_vel``, ``tracking_ang_vel``, ``feet_air_time``, ``foot_clearance`` and ``action_rate``. The
+``tracking_lin_vel``, ``tracking_ang_vel``, ``feet_air_time``, ``foot_clearance`` and ``action_rate``
+(and, in notebook 07, AMP's 43-D ``amp_observation`` of the same state). The
 public half, :mod:`rlkit.envs.go2_rewards`, holds every other term, the term names (``TERM_NAMES``,
 ``STUDENT_TERMS``), ``RewardParams``, the presets and the weighted sum; the env takes these functions when it
 is not given the student's (``Go2VecEnv(observation_fn=..., reward_fns=...)``) and this module is installed.
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
 __all__ = [
     "REWARD_FNS",
     "action_rate",
+    "amp_observation",
     "feet_air_time",
     "foot_clearance",
     "observation",
@@ -39,6 +41,20 @@ def observation(s: Go2State) -> np.ndarray:
         [s.base_lin_vel, s.base_ang_vel, s.projected_gravity, s.command, s.joint_pos - s.default_pose,
          s.joint_vel, s.action],
         axis=1,
+    ).astype(np.float32)
+
+
+def amp_observation(s: Go2State) -> np.ndarray:
+    """AMP's 43-D state features of AMP_for_hardware's ``get_amp_observations`` (notebook 07): joint positions
+    (12), feet positions in the base frame (12), base linear velocity (3, body frame), base angular velocity
+    (3, body frame), joint velocities (12), base height (1)."""
+    from rlkit.envs.go2 import quat_rotate_inverse
+
+    n = len(s.base_pos)
+    rel = (s.foot_pos - s.base_pos[:, None, :]).reshape(n * 4, 3)  # foot - base, world frame
+    feet = quat_rotate_inverse(np.repeat(s.base_quat, 4, axis=0), rel).reshape(n, 12)  # R^T (p_foot - p_base)
+    return np.concatenate(
+        [s.joint_pos, feet, s.base_lin_vel, s.base_ang_vel, s.joint_vel, s.base_pos[:, 2:3]], axis=1
     ).astype(np.float32)
 
 

@@ -402,6 +402,12 @@ class Go2VecEnv(gym.vector.VectorEnv):
     sum over the episode} masked by ``_episode`` too; ``command`` (N, 3) the command in the returned
     observation (after any resampling or reset). ``last_state`` is the :class:`Go2State` the step reached,
     before any reset (what evaluation and plots read).
+
+    AMP (notebook 07): with ``amp_observation_fn(state) -> (N, F)``, ``infos["amp_prev_obs"]`` and
+    ``infos["amp_obs"]`` are its features of the state before and after each step (after: before any reset),
+    the (s, s') of the discriminator. With ``reference_motion`` (a :class:`~rlkit.envs.go2_gaits.MotionClip`
+    at the env's dt) a share ``reference_init_prob`` of the episodes starts at a random frame of the clip
+    (reference-state initialization) instead of the default pose.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -416,6 +422,9 @@ class Go2VecEnv(gym.vector.VectorEnv):
         seed: int | None = None,
         render_mode: str | None = None,
         reward_fns: Mapping[str, Callable[..., np.ndarray]] | None = None,
+        amp_observation_fn: ObservationFn | None = None,
+        reference_motion: Any | None = None,
+        reference_init_prob: float = 0.0,
     ) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
@@ -489,6 +498,17 @@ class Go2VecEnv(gym.vector.VectorEnv):
         self.fixed_commands: np.ndarray | None = None
         self.last_state: Go2State | None = None
         self._rng = np.random.default_rng(seed)
+        self.amp_observation_fn = amp_observation_fn
+        self._amp_prev: np.ndarray | None = None
+        if not 0.0 <= reference_init_prob <= 1.0:
+            raise ValueError(f"reference_init_prob must lie in [0, 1], got {reference_init_prob}")
+        if reference_init_prob > 0 and reference_motion is None:
+            raise ValueError("reference_init_prob > 0 needs a reference_motion (a rlkit.envs.go2_gaits.MotionClip) "
+                             "to start episodes from")
+        if reference_motion is not None and abs(float(reference_motion.dt) - cfg.control_dt) > 1e-9:
+            raise ValueError(f"the reference motion's frames are {reference_motion.dt} s apart, the env's control "
+                             f"step is {cfg.control_dt} s: make the clip at the env's dt (GaitParams(dt=...))")
+        self.reference_motion, self.reference_init_prob = reference_motion, float(reference_init_prob)
         self._renderer: mujoco.Renderer | None = None
         self._render_data: mujoco.MjData | None = None
         self.closed = False
@@ -601,6 +621,8 @@ class Go2VecEnv(gym.vector.VectorEnv):
             qpos[:, 3:7] = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], axis=1)
         qvel = np.zeros((k, self.model.nv))
         qvel[:, :6] = self._rng.uniform(-cfg.reset_velocity_noise, cfg.reset_velocity_noise, (k, 6))
+        if self.reference_init_prob > 0:
+            self._reference_init(qpos, qvel)
         self._qpos[ids] = qpos
         self._qvel[ids] = qvel
         self._warmstart[ids] = 0.0
@@ -618,6 +640,39 @@ class Go2VecEnv(gym.vector.VectorEnv):
         for sums in self.episode_terms.values():
             sums[ids] = 0.0
         self._sample_commands(ids)
+        if self.amp_observation_fn is not None and self._amp_prev is not None:
+            self._amp_prev[ids] = self._amp_obs(self._state(ids))
+
+    def _reference_init(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Reference-state initialization (AMP): start a share ``reference_init_prob`` of the resetting robots
+        (rows of ``qpos``, ``qvel``, in place) at random frames of ``reference_motion``: its trunk height,
+        joints and velocities, under the robot's own (random) heading."""
+        clip = self.reference_motion
+        rows = np.flatnonzero(self._rng.random(len(qpos)) < self.reference_init_prob)
+        if len(rows) == 0:
+            return
+        frames = self._rng.integers(0, len(clip), len(rows))
+        qpos[rows, 2] = clip.base_pos[frames, 2]
+        qpos[np.ix_(rows, self._qadr)] = clip.joint_pos[frames]
+        w, z = qpos[rows, 3], qpos[rows, 6]  # the reset's yaw-only quaternion
+        yaw = 2.0 * np.arctan2(z, w)
+        v = clip.base_lin_vel[frames]  # body frame -> world frame under that heading
+        qvel[rows, 0] = np.cos(yaw) * v[:, 0] - np.sin(yaw) * v[:, 1]
+        qvel[rows, 1] = np.sin(yaw) * v[:, 0] + np.cos(yaw) * v[:, 1]
+        qvel[rows, 2] = v[:, 2]
+        qvel[rows, 3:6] = clip.base_ang_vel[frames]  # the free joint's angular velocity is in the body frame
+        qvel[np.ix_(rows, self._vadr)] = clip.joint_vel[frames]
+
+    def _amp_obs(self, state: Go2State) -> np.ndarray:
+        """``amp_observation_fn(state)`` as float32 (N, F), or a clear error for a wrong shape or NaN."""
+        out = np.asarray(self.amp_observation_fn(state), dtype=np.float32)  # type: ignore[misc]
+        n = len(state.base_pos)
+        if out.ndim != 2 or out.shape[0] != n:
+            raise ValueError(f"amp_observation_fn returned shape {out.shape}; expected ({n}, F): one row of "
+                             "features per robot")
+        if not np.isfinite(out).all():
+            raise ValueError("amp_observation_fn returned NaN or inf: check the state fields it reads")
+        return out
 
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
@@ -629,6 +684,8 @@ class Go2VecEnv(gym.vector.VectorEnv):
         self._reset_sims(ids)
         self.last_state = self._state()
         obs = np.asarray(self.observation_fn(self.last_state), dtype=np.float32)
+        if self.amp_observation_fn is not None:
+            self._amp_prev = self._amp_obs(self.last_state)
         return obs, {"command": self.command.copy()}
 
     # -- step -----------------------------------------------------------------------------------------------
@@ -677,6 +734,11 @@ class Go2VecEnv(gym.vector.VectorEnv):
         self.last_state = s
         obs = np.asarray(self.observation_fn(s), dtype=np.float32)
         infos: dict[str, Any] = {"reward_terms": terms, "command": self.command.copy()}
+        if self.amp_observation_fn is not None:  # AMP's (s, s') features of this step, s' before any reset
+            if self._amp_prev is None:
+                raise RuntimeError("call reset() before step()")
+            infos["amp_prev_obs"], infos["amp_obs"] = self._amp_prev.copy(), self._amp_obs(s)
+            self._amp_prev = infos["amp_obs"].copy()  # the reset below replaces the rows of new episodes
         done = fell | truncated
         if done.any():
             ids = np.flatnonzero(done)
@@ -756,7 +818,8 @@ class Go2Env(gym.Env):
     """One Go2 robot as a plain :class:`gymnasium.Env` (no autoreset): for evaluation, videos and env checks.
 
     Same observations, actions, rewards and config as :class:`Go2VecEnv` (which it wraps with one robot and
-    one MuJoCo thread); ``info`` holds ``reward_terms`` (floats) and ``command``.
+    one MuJoCo thread); ``info`` holds ``reward_terms`` (floats) and ``command``. Other keywords
+    (``amp_observation_fn``, ``reference_motion``, ``reference_init_prob``) go to the :class:`Go2VecEnv`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -767,9 +830,10 @@ class Go2Env(gym.Env):
         observation_fn: ObservationFn | None = None,
         render_mode: str | None = None,
         reward_fns: Mapping[str, Callable[..., np.ndarray]] | None = None,
+        **vec_kwargs: Any,
     ) -> None:
         cfg = replace(config if config is not None else Go2Config(), nthread=1)
-        self.vec = Go2VecEnv(1, cfg, observation_fn, reward_fns=reward_fns)
+        self.vec = Go2VecEnv(1, cfg, observation_fn, reward_fns=reward_fns, **vec_kwargs)
         self.config = cfg
         self.observation_space = self.vec.single_observation_space
         self.action_space = self.vec.single_action_space

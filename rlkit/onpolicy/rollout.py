@@ -15,6 +15,7 @@ runs; the episodes in progress there are cut and bootstrapped like a time-limit 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
@@ -105,13 +106,15 @@ def collect_rollout(
     obs_rms: RunningMeanStd | None = None,
     reward_scaler: RewardScaler | None = None,
     timings: dict[str, float] | None = None,
+    on_step: Callable[[dict[str, Any]], None] | None = None,
 ) -> tuple[np.ndarray, list[tuple[float, int]]]:
     """Fill ``buffer`` with ``buffer.num_steps`` steps of every env in ``envs``, starting from raw ``obs``.
 
     Returns the raw observation that follows the last step and the (return, length) of every episode that
     finished meanwhile (undiscounted, unscaled). ``obs_rms`` is updated with each raw observation and used
     to normalize it; ``reward_scaler`` scales the rewards that are stored. ``timings["env"]`` accumulates
-    the seconds spent inside ``envs.step``.
+    the seconds spent inside ``envs.step``. ``on_step(infos)`` sees the infos of every step, in order (a
+    reward model that needs more of the env than the observations, as AMP's (s, s') features).
     """
     act_space = envs.single_action_space
     box = isinstance(act_space, gym.spaces.Box)
@@ -136,6 +139,8 @@ def collect_rollout(
             start = time.perf_counter()
             next_obs, reward, terminated, truncated, infos = envs.step(env_action)
             env_time += time.perf_counter() - start
+            if on_step is not None:
+                on_step(infos)
 
             raw_next_obs = None
             if keep_raw:  # s' of each step: at an episode's end the true last observation, not the reset's
@@ -176,6 +181,7 @@ class RewardModel(Protocol):
     ``rewards``, which then hold the env's own unscaled rewards), trains what it learns (a discriminator) and
     returns the rewards to train on, ``(num_steps, num_envs)``, plus statistics to log. The env's true return
     still drives the logged episode returns, evaluation and early stops. It is checkpointed with the run.
+    A reward model that also has ``observe(infos)`` is shown the infos of every rollout step, in order.
     """
 
     def relabel(self, buffer: RolloutBuffer) -> tuple[np.ndarray, dict[str, float]]: ...
@@ -226,8 +232,9 @@ class TrainingRun(Run):
         assert self.actor is not None and self.critic is not None, "call attach() first"
         start, env_before = time.perf_counter(), self.timings["env"]
         scaler = self.reward_scaler if self.reward_model is None else None
+        observe = getattr(self.reward_model, "observe", None)  # optional: a reward model that reads the infos
         self.obs, episodes = collect_rollout(
-            self.envs, self.obs, self.actor, self.critic, buffer, self.obs_rms, scaler, self.timings
+            self.envs, self.obs, self.actor, self.critic, buffer, self.obs_rms, scaler, self.timings, observe
         )
         self.timings["policy"] += time.perf_counter() - start - (self.timings["env"] - env_before)
         self.timings["steps"] += buffer.batch_size
