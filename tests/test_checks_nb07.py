@@ -112,7 +112,7 @@ def test_the_concepts_answers_are_among_the_public_choices():
 
     assert set(CONCEPTS) == set(CHOICES)
     assert {q: a for q, (a, _) in CONCEPTS.items()} == {"q1": "0", "q2": "no-actions", "q3": "smooth",
-                                                         "q4": "later-phases", "q5": "shuffle"}
+                                                         "q4": "later-phases", "q5": "no-gait"}
     assert all(answer in CHOICES[q] for q, (answer, _) in CONCEPTS.items())
 
 

@@ -2,8 +2,10 @@
 gets 0 without crashing, and mutants (one bug each) land strictly in between.
 
 Two grading runs: the ``grade`` budget for the solution (the grader trains its pieces on the trot clip and
-scores its own evaluation of tracking and gait) and the untouched notebook; the ``smoke`` budget for the
-mutants whose unit checks are what they test (in smoke every training check fails, 12k steps are far too
+scores its own evaluation of tracking and gait), the untouched notebook and the mutant whose
+``combined_reward`` leaves the style out (it pays for tracking alone: the robot walks on command but in no
+clip's contact pattern, and the training check fails after the whole grade budget); the ``smoke`` budget for
+the mutants whose unit checks are what they test (in smoke every training check fails, 12k steps are far too
 few): feet read in the world frame, a gradient penalty without ``create_graph`` and a style reward that is
 not clipped at 0.
 """
@@ -31,6 +33,8 @@ UNIT_CHECKS = PIECES_CHECKS | OBS_CHECKS | LOSS_CHECKS | GP_CHECKS | STYLE_CHECK
 
 # name -> (answer cell, text in the solution, replacement): one bug a student could make
 MUTANTS = {
+    # the style left out: the reward pays for tracking alone, as with none of notebook 09's gait terms
+    "mutant_no_style": ("ex6_combined_reward", "return w_task * task + w_style * style", "return w_task * task"),
     # the feet in the world frame: the offsets from the trunk are not rotated into its frame
     "mutant_world_feet": ("ex2_amp_observation",
                           "feet = quat_rotate_inverse(np.repeat(state.base_quat, 4, axis=0), offsets).reshape(robots, "
@@ -54,7 +58,8 @@ def _grade(tmp_path_factory, submissions: dict, budget: str) -> dict:
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
     return _grade(tmp_path_factory, {"solution": ROOT / "solutions" / f"{ASSIGNMENT}.ipynb",
-                                     "untouched": ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb"}, "grade")
+                                     "untouched": ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb",
+                                     "mutant_no_style": _mutant("mutant_no_style")}, "grade")
 
 
 @pytest.fixture(scope="module")
@@ -91,6 +96,17 @@ def test_untouched_student_notebook_scores_zero_without_crashing(graded):
     statuses = check_statuses(rec)
     assert {statuses[n] for n in UNIT_CHECKS - CONCEPTS} == {"not_implemented"}, why(rec)
     assert statuses[TRAINING] in ("not_implemented", "failed"), why(rec)
+
+
+def test_a_reward_without_style_fails_its_checks_and_the_training_check(graded):
+    rec = graded["records"]["mutant_no_style"]
+    assert rec["status"] == "ok", rec["problems"]
+    failing = {n for n, s in check_statuses(rec).items() if s != "passed"}
+    assert {"combined_reward_weights", TRAINING} <= failing <= COMBINED_CHECKS | {TRAINING}, why(rec)
+    training = next(t for t in rec["tests"] if t["name"] == TRAINING)
+    # it walks on command (tracking alone pays for that), but in none of the clips' contact patterns
+    assert training["points"] == 0 and max(training["details"]["per_seed_returns"].values()) < 70, training
+    assert rec["score"] == FULL - len(failing - {TRAINING}) - 5
 
 
 def test_feet_in_the_world_frame_fail_the_rotation_checks(graded_smoke):

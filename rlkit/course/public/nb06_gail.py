@@ -72,26 +72,30 @@ def error_text(row: Mapping[str, Any]) -> str:
     return f"{row['error_type']}: {row['error']}" if row.get("error") else row.get("error_type", "")
 
 
-def loss_outputs(fn: Callable[..., Any], cases: Sequence[Mapping[str, Any]], name: str = "the loss") -> list[dict]:
+def loss_outputs(fn: Callable[..., Any], cases: Sequence[Mapping[str, Any]], name: str = "the loss",
+                 sides: tuple[str, str] = ("expert", "policy")) -> list[dict]:
     """``fn(expert, policy)`` per case, on float32 tensors with gradient, as the discriminator's outputs reach
     the loss: shape ``(B,)``, or ``(B, 1)`` where the case says ``"column"``. Returns the loss, its shape,
     whether it requires grad and the gradients it gives the two inputs (None without gradient); where the
-    case says ``"catch"``, an exception is returned (``error_type``, ``error``) instead of raised."""
+    case says ``"catch"``, an exception is returned (``error_type``, ``error``) instead of raised. ``sides``:
+    the cases' keys of the two batches (07's AMP loss takes ``("reference", "policy")``), also the gradients'
+    (``"<side>_grad"``)."""
+    first, second = sides
     out = []
     for case in cases:
         column = bool(case.get("column"))
-        expert = _tensor(case["expert"], requires_grad=True, column=column)
-        policy = _tensor(case["policy"], requires_grad=True, column=column)
-        value, error = _attempt(fn, (expert, policy), {}, bool(case.get("catch")))
+        a = _tensor(case[first], requires_grad=True, column=column)
+        b = _tensor(case[second], requires_grad=True, column=column)
+        value, error = _attempt(fn, (a, b), {}, bool(case.get("catch")))
         if error:
             out.append(error)
             continue
         loss = _returned(value, name)
         row: dict[str, Any] = {"value": _numpy(loss), "shape": list(loss.shape),
-                               "requires_grad": bool(loss.requires_grad), "expert_grad": None, "policy_grad": None}
+                               "requires_grad": bool(loss.requires_grad), f"{first}_grad": None, f"{second}_grad": None}
         if loss.requires_grad and loss.numel() == 1:
             loss.reshape(()).backward()
-            row["expert_grad"], row["policy_grad"] = _grad(expert), _grad(policy)
+            row[f"{first}_grad"], row[f"{second}_grad"] = _grad(a), _grad(b)
         out.append(row)
     return out
 
@@ -165,23 +169,24 @@ def make_discriminator(case: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
     return disc, {"W1": layers[0].weight, "b1": layers[0].bias, "w2": layers[1].weight, "b2": layers[1].bias}
 
 
-def penalty_outputs(fn: Callable[..., Any], cases: Sequence[Mapping[str, Any]]) -> list[dict]:
+def penalty_outputs(fn: Callable[..., Any], cases: Sequence[Mapping[str, Any]], keyword: str = "target_norm",
+                    name: str = "gradient_penalty") -> list[dict]:
     """``fn(discriminator, inputs)``, or ``fn(discriminator, inputs, target_norm=c)`` where the case gives a
-    ``target_norm`` (as the trainer calls ``gradient_penalty``), per case: the discriminator of
-    :func:`make_discriminator`, float32 inputs that do not require grad (as interpolates come). Returns the
-    penalty, its shape, whether it requires grad and, after its backward, the gradient of each of the
-    discriminator's parameters (flattened; None where none arrived). An exception is returned
-    (``error_type``, ``error``) instead of raised."""
+    ``target_norm`` (as the trainer calls ``gradient_penalty``; ``keyword`` names another, 07's ``w_gp``), per
+    case: the discriminator of :func:`make_discriminator`, float32 inputs that do not require grad (as
+    interpolates and reference samples come). Returns the penalty, its shape, whether it requires grad and,
+    after its backward, the gradient of each of the discriminator's parameters (flattened; None where none
+    arrived). An exception is returned (``error_type``, ``error``) instead of raised."""
     out = []
     for case in cases:
         disc, params = make_discriminator(case)
         inputs = _tensor(case["inputs"])
-        kwargs = {"target_norm": float(case["target_norm"])} if "target_norm" in case else {}
+        kwargs = {keyword: float(case[keyword])} if keyword in case else {}
         value, error = _attempt(fn, (disc, inputs), kwargs, True)
         if error:
             out.append(error)
             continue
-        penalty = _returned(value, "gradient_penalty")
+        penalty = _returned(value, name)
         row: dict[str, Any] = {"value": _numpy(penalty), "shape": list(penalty.shape),
                                "requires_grad": bool(penalty.requires_grad), "param_grads": None}
         if penalty.requires_grad and penalty.numel() == 1:

@@ -25,9 +25,10 @@ import numpy as np
 from rlkit.budget import Budget
 from rlkit.course.exercise import Check, Outcome, Probe, ProbeResult, Suite, answers_form_check, as_array, describe
 from rlkit.course.public import nb03_ppo
+from rlkit.course.public import nb06_gail as gail_checks
 from rlkit.course.public import nb09_go2_lab as go2_checks
 from rlkit.course.public.amp_training import amp_run_check
-from rlkit.course.public.nb06_gail import _attempt, _grad, _numpy, _returned, _tensor, error_text, make_discriminator
+from rlkit.course.public.nb06_gail import _numpy, _returned, _tensor, error_text
 
 HELPERS = "__import__('rlkit.course.public.nb07_amp', fromlist=['amp_observations'])"
 
@@ -83,56 +84,15 @@ def amp_observations(fn: Callable[[Any], Any], states: Sequence[Mapping[str, Any
 
 def loss_outputs(fn: Callable[..., Any], cases: Sequence[Mapping[str, Any]],
                  name: str = "amp_discriminator_loss") -> list[dict[str, Any]]:
-    """``fn(reference_scores, policy_scores)`` per case, on float32 tensors with gradient, as the
-    discriminator's scores reach the loss: shape ``(B,)``, or ``(B, 1)`` where the case says ``"column"``.
-    Returns the loss, its shape, whether it requires grad and the gradients it gives the two inputs (None
-    without gradient); where the case says ``"catch"``, an exception is returned (``error_type``, ``error``)
-    instead of raised."""
-    out = []
-    for case in cases:
-        column = bool(case.get("column"))
-        reference = _tensor(case["reference"], requires_grad=True, column=column)
-        policy = _tensor(case["policy"], requires_grad=True, column=column)
-        value, error = _attempt(fn, (reference, policy), {}, bool(case.get("catch")))
-        if error:
-            out.append(error)
-            continue
-        loss = _returned(value, name)
-        row: dict[str, Any] = {"value": _numpy(loss), "shape": list(loss.shape),
-                               "requires_grad": bool(loss.requires_grad), "reference_grad": None,
-                               "policy_grad": None}
-        if loss.requires_grad and loss.numel() == 1:
-            loss.reshape(()).backward()
-            row["reference_grad"], row["policy_grad"] = _grad(reference), _grad(policy)
-        out.append(row)
-    return out
+    """``fn(reference_scores, policy_scores)`` per case: 06's :func:`~rlkit.course.public.nb06_gail.loss_outputs`
+    on the cases' ``"reference"`` and ``"policy"`` scores (gradients ``reference_grad``, ``policy_grad``)."""
+    return gail_checks.loss_outputs(fn, cases, name, sides=("reference", "policy"))
 
 
 def penalty_outputs(fn: Callable[..., Any], cases: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """``fn(discriminator, reference_inputs)``, or ``fn(discriminator, reference_inputs, w_gp=w)`` where the
-    case gives a ``w_gp`` (as ``train_amp`` calls ``amp_gradient_penalty``), per case: the discriminator of
-    :func:`rlkit.course.public.nb06_gail.make_discriminator`, float32 reference samples that do not require
-    grad (they are data). Returns the penalty, its shape, whether it requires grad and, after its backward,
-    the gradient of each of the discriminator's parameters (flattened; None where none arrived). An
-    exception is returned (``error_type``, ``error``) instead of raised."""
-    out = []
-    for case in cases:
-        disc, params = make_discriminator(case)
-        inputs = _tensor(case["inputs"])
-        kwargs = {"w_gp": float(case["w_gp"])} if "w_gp" in case else {}
-        value, error = _attempt(fn, (disc, inputs), kwargs, True)
-        if error:
-            out.append(error)
-            continue
-        penalty = _returned(value, "amp_gradient_penalty")
-        row: dict[str, Any] = {"value": _numpy(penalty), "shape": list(penalty.shape),
-                               "requires_grad": bool(penalty.requires_grad), "param_grads": None}
-        if penalty.requires_grad and penalty.numel() == 1:
-            disc.zero_grad(set_to_none=True)
-            penalty.reshape(()).backward()
-            row["param_grads"] = {k: None if p.grad is None else _numpy(p.grad).reshape(-1) for k, p in params.items()}
-        out.append(row)
-    return out
+    """``fn(discriminator, reference_inputs)``, or with ``w_gp=w`` where the case gives one (as ``train_amp``
+    calls ``amp_gradient_penalty``): 06's :func:`~rlkit.course.public.nb06_gail.penalty_outputs`."""
+    return gail_checks.penalty_outputs(fn, cases, keyword="w_gp", name="amp_gradient_penalty")
 
 
 def _as_tensor(value: Any, name: str) -> Any:
@@ -565,7 +525,7 @@ CHOICES = {
     "q2": ("smaller-input", "markov", "no-actions", "faster"),
     "q3": ("normalization", "smooth", "faster-training", "higher-accuracy"),
     "q4": ("exploration-noise", "fewer-falls-at-eval", "later-phases", "normalizer"),
-    "q5": ("trot", "stand", "shuffle", "fall"),
+    "q5": ("trot", "stand", "no-gait", "fall"),
 }
 _make_answered = answers_form_check("CONCEPTS", CHOICES, "0.5")
 

@@ -28,7 +28,7 @@ AMP_FUNCTIONS = ("amp_observation", "amp_discriminator_loss", "amp_gradient_pena
 GO2_FUNCTIONS = ("observation", "tracking_lin_vel", "tracking_ang_vel")
 # amp_score %: within 0.15 m/s of 0.5 m/s and a gait match >= 0.70 with the trot. The reference runs' training
 # evaluations after 2M steps scored 86, 88 and 80 on their 3 seeds (data/curves/amp-trot_go2.csv); standing
-# still scores 33 (gait match 1/3), the pace's policy 62.
+# still scores 33 (gait match 1/3), the pace's policy 62, the bound's 65, and the task reward alone (no style) 43.
 THRESHOLD = 70.0
 EVAL_SECONDS = 20.0
 # a seed stops once a training evaluation (12 robots, 20 s, the training reset noise) scores 80 (the reference

@@ -545,8 +545,9 @@ CONCEPTS = {  # question -> (answer, why)
     "q4": ("later-phases", "starting episodes at random frames of the clip puts the robot in every phase of the "
                            "gait from the first update, so it is rewarded there long before it could reach those "
                            "phases by itself."),
-    "q5": ("shuffle", "velocity tracking alone pays nothing for a swing (notebook 09's no-air-time lesson): the "
-                      "cheapest way to move keeps the feet about a centimetre above the ground."),
+    "q5": ("no-gait", "velocity tracking alone says nothing about how to move: the run of section 8 tracks the "
+                      "speed (0.045 m/s off), but in none of the clips' contact patterns (synchrony -0.05 / +0.03 / "
+                      "+0.36, an irregular hop), with one robot in 12 falling and at 270 W against the trot's 47 W."),
 }
 
 
