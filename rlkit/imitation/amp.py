@@ -36,6 +36,7 @@ from rlkit.envs.go2_eval import Go2EvalResult, batch_policy, evaluate_go2
 from rlkit.envs.go2_gaits import PAIRINGS, MotionClip, contact_synchrony, gait_match, load_clip
 from rlkit.imitation.discriminator import Discriminator, DiscriminatorTrainer, amp_features
 from rlkit.imitation.functions import checked_reward, resolve_functions
+from rlkit.locomotion import GO2_PPO
 from rlkit.logger import Logger
 from rlkit.normalizer import RunningMeanStd
 from rlkit.onpolicy.ppo import PPOConfig, train_ppo
@@ -167,26 +168,26 @@ def amp_score(result: Go2EvalResult, reference: MotionClip) -> float:
     return min(tracking_score(result), 100.0 * gait_metrics(result, reference)["gait_match"])
 
 
-# rsl_rl's PPO for legged_gym as notebook 09 trains it (rlkit.locomotion.GO2_PPO), with AMP's discriminator
 @dataclass
 class AMPConfig(PPOConfig):
-    """PPO's fields (notebook 09's Go2 recipe by default) plus the discriminator's and the task's."""
+    """PPO's fields, by default notebook 09's Go2 recipe (:data:`rlkit.locomotion.GO2_PPO`: rsl_rl's PPO for
+    legged_gym sized for a CPU), plus the discriminator's and the task's."""
 
-    num_envs: int = 256
-    num_steps: int = 24
+    num_envs: int = GO2_PPO.num_envs
+    num_steps: int = GO2_PPO.num_steps
     total_steps: int = 2_000_000
-    learning_rate: float = 1e-3
-    desired_kl: float | None = 0.01
-    update_epochs: int = 5
-    num_minibatches: int = 4
-    ent_coef: float = 0.01
-    max_grad_norm: float = 1.0
-    hidden: tuple[int, ...] = (128, 128)
-    activation: str = "ELU"
-    log_std_init: float = -0.5
-    eval_every: int = 500_000
-    eval_episodes: int = 1
-    checkpoint_every: int = 1_000_000
+    learning_rate: float = GO2_PPO.learning_rate
+    desired_kl: float | None = GO2_PPO.desired_kl
+    update_epochs: int = GO2_PPO.update_epochs
+    num_minibatches: int = GO2_PPO.num_minibatches
+    ent_coef: float = GO2_PPO.ent_coef
+    max_grad_norm: float = GO2_PPO.max_grad_norm
+    hidden: tuple[int, ...] = GO2_PPO.hidden
+    activation: str = GO2_PPO.activation
+    log_std_init: float = GO2_PPO.log_std_init
+    eval_every: int = GO2_PPO.eval_every
+    eval_episodes: int = GO2_PPO.eval_episodes
+    checkpoint_every: int = GO2_PPO.checkpoint_every
     clip: str = "trot"  # a clip in data/amp/ (trot, pace, bound) or a path to a MotionClip .npz
     command: tuple[float, float, float] = FORWARD  # the velocity command of every robot
     task_terms: Mapping[str, float] = field(  # the task reward per step, in [0, 1]: velocity tracking only
