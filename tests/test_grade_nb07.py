@@ -81,11 +81,11 @@ def test_training_check_scores_the_graders_own_evaluation_of_tracking_and_gait(g
     assert test["kind"] == "training"
     details = test["details"]
     assert len(details["per_seed_returns"]) == 1  # a seed the grader drew, not the budget's 0
-    assert all(score >= 70 for score in details["per_seed_returns"].values()), details["per_seed_returns"]
+    assert all(score >= 60 for score in details["per_seed_returns"].values()), details["per_seed_returns"]
     for curve in details["curves"].values():
         assert len(curve["x"]) == len(curve["y"]) >= 2 and curve["x"][0] == 0
         assert curve["x"][-1] <= 2_000_000
-    assert details["threshold"] == 70
+    assert details["threshold"] == 60
     page = (graded["out"] / "solution" / "feedback.html").read_text()
     assert "29 / 29" in page
 
@@ -105,7 +105,7 @@ def test_a_reward_without_style_fails_its_checks_and_the_training_check(graded):
     assert {"combined_reward_weights", TRAINING} <= failing <= COMBINED_CHECKS | {TRAINING}, why(rec)
     training = next(t for t in rec["tests"] if t["name"] == TRAINING)
     # it walks on command (tracking alone pays for that), but in none of the clips' contact patterns
-    assert training["points"] == 0 and max(training["details"]["per_seed_returns"].values()) < 70, training
+    assert training["points"] == 0 and max(training["details"]["per_seed_returns"].values()) < 60, training
     assert rec["score"] == FULL - len(failing - {TRAINING}) - 5
 
 

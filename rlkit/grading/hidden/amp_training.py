@@ -26,10 +26,12 @@ __all__ = ["AMP_FUNCTIONS", "EARLY_STOP", "HARNESS", "THRESHOLD", "amp_training_
 AMP_FUNCTIONS = ("amp_observation", "amp_discriminator_loss", "amp_gradient_penalty", "amp_style_reward",
                  "combined_reward")
 GO2_FUNCTIONS = ("observation", "tracking_lin_vel", "tracking_ang_vel")
-# amp_score %: within 0.15 m/s of 0.5 m/s and a gait match >= 0.70 with the trot. The reference runs' training
-# evaluations after 2M steps scored 86, 88 and 80 on their 3 seeds (data/curves/amp-trot_go2.csv); standing
-# still scores 33 (gait match 1/3), the pace's policy 62, the bound's 65, and the task reward alone (no style) 43.
-THRESHOLD = 70.0
+# amp_score %: within 0.2 m/s of 0.5 m/s and a gait match >= 0.60 with the trot. Measured: the reference runs'
+# training evaluations after 2M steps scored 86, 88 and 80 (data/curves/amp-trot_go2.csv), and the solution
+# trained by the grader on a seed of its own scored 71.7 on the grader's evaluation (tests/test_grade_nb07.py);
+# against the trot clip, standing still scores 33, the pace and bound policies of data/amp/ about 38 and 39,
+# the task reward alone 43 (data/) and 48 (the grading test's no-style mutant).
+THRESHOLD = 60.0
 EVAL_SECONDS = 20.0
 # a seed stops once a training evaluation (12 robots, 20 s, the training reset noise) scores 80 (the reference
 # seeds did after 1.25M, 1.5M and 2M steps): the margin covers the grader's other start states; one that never
