@@ -15,7 +15,7 @@ import json
 import os
 import platform
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -177,6 +177,12 @@ def _cell(value: Any) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
     return str(value)
+
+
+def history_rows(history: Mapping[str, Sequence[Any]], seed: int) -> list[dict[str, Any]]:
+    """A run's evaluation history as curve rows for :func:`write_curve`: one per evaluation, the seed first."""
+    return [{"seed": seed, "env_steps": int(step), **{k: history[k][i] for k in history if k != "env_steps"}}
+            for i, step in enumerate(history["env_steps"])]
 
 
 def write_curve(name: str | Path, rows: Iterable[Mapping[str, Any]], provenance: Mapping[str, Any]) -> Path:

@@ -265,8 +265,7 @@ def train_go2_reference(
         result, env_cfg = train_go2(commands, weights, config=cfg, checkpoint_dir=ckpt, progress=True,
                                     observation_fn=observation_fn, reward_fns=reward_fns)
         h = result.history
-        for i, step in enumerate(h["env_steps"]):
-            rows.append({"seed": seed, "env_steps": int(step), **{k: h[k][i] for k in h if k != "env_steps"}})
+        rows += data.history_rows(h, seed)
         last = {k: round(h[k][-1], 4) for k in h}
         log(f"seed {seed}: {result.env_steps} steps in {result.wall_time / 60:.1f} min "
             f"({result.steps_per_s:.0f} steps/s of training); final {last}")

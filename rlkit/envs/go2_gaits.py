@@ -32,6 +32,7 @@ import sys
 if sys.platform.startswith("linux"):
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must be set before mujoco is imported
 
+import functools
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -97,17 +98,14 @@ class LegGeometry:
         return cls(np.array(hip), np.array(offset), np.array(length), np.array(foot))
 
 
+@functools.cache
+def _default_geometry() -> LegGeometry:
+    """The bundled model's legs, read once."""
+    return LegGeometry.from_model()
+
+
 def _geometry(geometry: LegGeometry | None) -> LegGeometry:
     return geometry if geometry is not None else _default_geometry()
-
-
-_GEOMETRY: list[LegGeometry] = []
-
-
-def _default_geometry() -> LegGeometry:
-    if not _GEOMETRY:
-        _GEOMETRY.append(LegGeometry.from_model())
-    return _GEOMETRY[0]
 
 
 def leg_fk(joint_pos: np.ndarray, geometry: LegGeometry | None = None) -> np.ndarray:

@@ -43,7 +43,8 @@ from rlkit.onpolicy.ppo import PPOConfig, train_ppo
 from rlkit.resolve import resolve
 from rlkit.run import RunResult
 
-__all__ = ["AMPConfig", "AMPReward", "amp_score", "clip_path", "gait_metrics", "reference_transitions", "train_amp"]
+__all__ = ["AMPConfig", "AMPReward", "amp_score", "clip_path", "evaluate_amp", "gait_metrics", "reference_transitions",
+           "train_amp"]
 
 AMP_OBSERVATION_REFERENCE = "rlkit.answer_key.go2"
 FORWARD = (0.5, 0.0, 0.0)  # the commanded velocity of the course's AMP task (vx m/s, vy m/s, yaw rad/s)
@@ -161,6 +162,16 @@ def tracking_score(result: Go2EvalResult) -> float:
     return 100.0 * (1.0 - error / float(np.mean(np.linalg.norm(c, axis=1))))
 
 
+def evaluate_amp(policy: Callable[[np.ndarray], np.ndarray], cfg: AMPConfig, clip: MotionClip, seconds: float,
+                 seed: int = 0, observation_fn: ObservationFn | None = None) -> Go2EvalResult:
+    """12 robots holding ``cfg.command`` for ``seconds`` from the training reset noise (drawn from ``seed``),
+    deterministic ``policy``, on :func:`go2_amp_config`'s task: what every AMP evaluation runs (the trainer's,
+    the notebook's and the grader's)."""
+    commands = np.tile(np.asarray(cfg.command, dtype=np.float64), (12, 1))
+    return evaluate_go2(policy, go2_amp_config(cfg), commands=commands, seconds=seconds, seed=seed,
+                        observation_fn=observation_fn, reset_noise=True)
+
+
 def amp_score(result: Go2EvalResult, reference: MotionClip) -> float:
     """What AMP's training check scores, in percent: the lower of the tracking score (80 = 0.1 m/s off at
     0.5 m/s, falls as standing) and 100 x the gait match with the clip's contact pattern. Walking on command
@@ -274,11 +285,10 @@ def train_amp(
     reward_model = AMPReward(trainer, reference, cfg.disc_steps, fns["combined_reward"], cfg.w_task, cfg.w_style)
 
     observation = observation_fn
-    commands = np.tile(np.asarray(cfg.command, dtype=np.float64), (12, 1))
     if eval_fn is None:
         def eval_fn(actor: nn.Module, obs_rms: RunningMeanStd | None) -> dict[str, float]:
-            result = evaluate_go2(batch_policy(actor, obs_rms), env_cfg, commands=commands, seconds=cfg.eval_seconds,
-                                  observation_fn=observation, reset_noise=True)
+            result = evaluate_amp(batch_policy(actor, obs_rms), cfg, motion, cfg.eval_seconds,
+                                  observation_fn=observation)
             return {**go2_metrics(result), **gait_metrics(result, motion), "amp_score": amp_score(result, motion)}
 
     env_kwargs: dict[str, Any] = {"config": env_cfg, "amp_observation_fn": phi, "reference_motion": motion,
@@ -319,13 +329,6 @@ def write_reference_clips(gaits: tuple[str, ...] = CLIP_GAITS, **params: Any) ->
     return written
 
 
-def reference_rows(result: RunResult, seed: int) -> list[dict[str, Any]]:
-    """A run's evaluations as curve rows (one per evaluation, the seed first)."""
-    h = result.history
-    return [{"seed": seed, "env_steps": int(step), **{k: h[k][i] for k in h if k != "env_steps"}}
-            for i, step in enumerate(h["env_steps"])]
-
-
 def train_amp_reference(name: str, clip: str = "trot", seeds: tuple[int, ...] = (0,), steps: int = 2_000_000,
                         eval_every: int = 250_000, changes: Mapping[str, Any] | None = None,
                         checkpoint_dir: str | Path | None = None, log: Callable[[str], None] = print) -> list[Path]:
@@ -346,7 +349,7 @@ def train_amp_reference(name: str, clip: str = "trot", seeds: tuple[int, ...] = 
         ckpt = None if checkpoint_dir is None else Path(checkpoint_dir) / f"{name}_seed{seed}"
         with use_reference_answers():
             result = train_amp(cfg, checkpoint_dir=ckpt, progress=True)
-        rows += reference_rows(result, seed)
+        rows += data.history_rows(result.history, seed)
         last = {k: round(float(v[-1]), 4) for k, v in result.history.items()}
         log(f"{name} seed {seed}: {result.env_steps} steps in {result.wall_time / 60:.1f} min; final {last}")
         if seed == seeds[0]:

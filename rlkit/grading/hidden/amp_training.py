@@ -15,8 +15,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from rlkit.course.exercise import Harness, seeds_training_check
 from rlkit.course.public.nb09_go2_lab import go2_policy
 from rlkit.grading.hidden import nb03_ppo as ppo_checks
@@ -70,15 +68,13 @@ def _to_policy(value: Any) -> tuple[Any, dict[str, list[float]] | None]:
 
 def _evaluate(policy: Any, eval_seeds: list[int]) -> float:
     from rlkit.answer_key.go2 import observation  # the grader observes through the reference 48-D layout
-    from rlkit.envs.go2_eval import evaluate_go2
     from rlkit.envs.go2_gaits import load_clip
-    from rlkit.imitation.amp import AMPConfig, amp_score, clip_path, go2_amp_config
+    from rlkit.imitation.amp import AMPConfig, amp_score, clip_path, evaluate_amp
 
-    cfg = AMPConfig()
-    result = evaluate_go2(policy, go2_amp_config(cfg), commands=np.tile(np.asarray(cfg.command), (12, 1)),
-                          seconds=EVAL_SECONDS, seed=int(eval_seeds[0]) % 2**31, reset_noise=True,
+    clip = load_clip(clip_path("trot"))
+    result = evaluate_amp(policy, AMPConfig(), clip, EVAL_SECONDS, seed=int(eval_seeds[0]) % 2**31,
                           observation_fn=observation)
-    return amp_score(result, load_clip(clip_path("trot")))
+    return amp_score(result, clip)
 
 
 amp_training_check = seeds_training_check(
