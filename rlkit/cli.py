@@ -165,7 +165,8 @@ def _curves(args: argparse.Namespace) -> int:
         if getattr(args, field) is not None:
             overrides[field] = getattr(args, field)
     try:
-        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant, **overrides)
+        make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant, log_dir=args.log_dir,
+                    **overrides)
     except (KeyError, TypeError, ConnectionError) as exc:  # a bad name or field, a Ray address that does not answer
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
@@ -265,6 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
     p.add_argument("--variant", default=None, help="a name for a run with --set overrides (an ablation's arm): "
                    "written to curves/ALGO-VARIANT_ENV.csv instead of the preset's curve")
+    p.add_argument("--log-dir", default=None, help="write each seed's rows as it trains to "
+                   "LOG_DIR/seed<N>/progress.csv (to watch a long run; the curve is written at the end)")
     p.add_argument("--actors", type=int, default=None, help="ddpg/td3/d4pg: actor processes collecting while the "
                    "learner learns (config field actors; 0: none)")
     p.add_argument("--engine", choices=("process", "ray"), default=None, help="where the actors run (ray: pip "

@@ -48,26 +48,33 @@ def task_eval_fn(env_id: str) -> Any:
     return hammer_eval_fn(spec.kwargs.get("weights"))
 
 
-def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
+def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any],
+               log_dir: str | None = None) -> dict[str, Any]:
     """Train one seed of the preset with the trainer the registry names; return its curve and summary (runs in a
-    worker process)."""
+    worker process). With ``log_dir`` the run's rows go to ``log_dir/seed<seed>/progress.csv`` as it trains."""
+    from pathlib import Path
+
+    from rlkit.logger import Logger
     from rlkit.trainers import get_trainer, preset
 
     trainer = get_trainer(algo)
     cfg = preset(algo, env_id, seed=seed, **overrides)
     eval_fn = task_eval_fn(env_id) if trainer.takes_eval_fn else None
-    kwargs = {"eval_fn": eval_fn} if eval_fn is not None else {}
+    kwargs: dict[str, Any] = {"eval_fn": eval_fn} if eval_fn is not None else {}
+    if log_dir is not None:
+        kwargs["logger"] = Logger(Path(log_dir) / f"seed{seed}", tensorboard=False)
     result = trainer.train(env_id, cfg, progress=False, **kwargs)
     return {"seed": seed, "history": result.history, "steps_per_s": result.steps_per_s,
             "wall_time": result.wall_time, "final": result.final_eval.mean, "config": asdict(cfg)}
 
 
 def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: Any = print,
-                variant: str | None = None, **overrides: Any) -> str:
-    """Train ``seeds`` (``jobs`` at a time) and write the reference curve; returns its data/ name."""
+                variant: str | None = None, log_dir: str | None = None, **overrides: Any) -> str:
+    """Train ``seeds`` (``jobs`` at a time) and write the reference curve; returns its data/ name. ``log_dir``:
+    each seed's rows as it trains (to watch a long run), in ``log_dir/seed<seed>/progress.csv``."""
     from rlkit.data import write_curve
 
-    args = [(algo, env_id, s, overrides) for s in seeds]
+    args = [(algo, env_id, s, overrides, log_dir) for s in seeds]
     if jobs > 1:
         with mp.get_context("spawn").Pool(min(jobs, len(seeds))) as pool:
             runs = pool.starmap(train_seed, args)

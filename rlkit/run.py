@@ -46,7 +46,7 @@ from rlkit.seeding import seed_everything
 
 __all__ = ["HISTORY_KEYS", "Run", "RunConfig", "RunResult", "finished_episodes", "torch_settings"]
 
-HISTORY_KEYS = ("env_steps", "wall_time", "eval_return", "eval_std")
+HISTORY_KEYS = ("env_steps", "wall_time", "eval_return", "eval_std", "eval_length")
 
 
 @dataclass
@@ -101,16 +101,16 @@ class RunResult:
     """What a training run returns: the nets, the frozen normalizer, the evaluation curve and timings.
 
     ``history`` has equal-length lists ``env_steps``, ``wall_time`` (seconds since the start, resumed runs
-    included), ``eval_return`` and ``eval_std``, plus the ``eval_fn`` measures. ``timings`` splits the
-    training time into ``env`` (inside ``envs.step``), ``policy`` (the rest of the collection), ``update``,
-    ``eval`` and ``checkpoint``; ``steps`` counts the env steps collected in this process.
+    included), ``eval_return``, ``eval_std`` and ``eval_length`` (the mean episode length), plus the ``eval_fn``
+    measures. ``timings`` splits the training time into ``env`` (inside ``envs.step``), ``policy`` (the rest of
+    the collection), ``update``, ``eval`` and ``checkpoint``; ``steps`` counts the env steps collected in this process.
     """
 
     actor: nn.Module
     critic: nn.Module | None
     obs_normalizer: RunningMeanStd | None
     history: dict[str, list[float]]
-    final_eval: EvalResult
+    final_eval: EvalResult  # the returned actor's: the last evaluation, or the best one with keep_best_metric
     logger: Logger
     env_steps: int
     wall_time: float
@@ -198,7 +198,8 @@ class Run:
         self._started = time.perf_counter()
         self._bar = progress_bar(config.total_steps, desc=f"{name} {env_id}") if progress else None
         self._last_eval_step = -1
-        self._best: tuple[float, int, dict[str, Any], dict[str, Any] | None] | None = None  # keep_best_metric
+        # keep_best_metric: (value, step, actor state, normalizer state, that evaluation's EvalResult)
+        self._best: tuple[float, int, dict[str, Any], dict[str, Any] | None, EvalResult] | None = None
         self._closed = False
 
     def attach(self, actor: nn.Module, obs_rms: RunningMeanStd | None = None, critic: nn.Module | None = None,
@@ -243,17 +244,18 @@ class Run:
             with self.timer("eval"):
                 extra = {k: float(v) for k, v in self.eval_fn(self.actor, self.obs_rms).items()}
         if record:
-            for key, value in zip(HISTORY_KEYS, (step, self.wall_time, result.mean, result.std)):
-                self.history[key].append(float(value))
+            length = float(np.mean(result.lengths))  # episodes that end early show here (GAIL's reward bias)
+            for key, value in zip(HISTORY_KEYS, (step, self.wall_time, result.mean, result.std, length)):
+                self.history.setdefault(key, []).append(float(value))  # (a checkpoint from before a key)
             for key, value in extra.items():
                 self.history.setdefault(key, []).append(value)
-            self._emit(step, {"eval_return": result.mean, "eval_std": result.std, **extra})
+            self._emit(step, {"eval_return": result.mean, "eval_std": result.std, "eval_length": length, **extra})
         self.last_eval, self._last_eval_step = result, step
         if record and self.config.keep_best_metric is not None:
-            self._remember_if_best(step, {"eval_return": result.mean, **extra})
+            self._remember_if_best(step, {"eval_return": result.mean, **extra}, result)
         return result
 
-    def _remember_if_best(self, step: int, measures: Mapping[str, float]) -> None:
+    def _remember_if_best(self, step: int, measures: Mapping[str, float], result: EvalResult) -> None:
         """Keep a copy of the actor and normalizer when this evaluation is the best so far (keep_best_metric)."""
         assert self.actor is not None and self.config.keep_best_metric is not None
         name, sense = self.config.keep_best_metric
@@ -266,7 +268,7 @@ class Run:
         best = self._best
         if best is None or (value > best[0] if sense == "max" else value < best[0]):
             rms = copy.deepcopy(self.obs_rms.state_dict()) if self.obs_rms is not None else None
-            self._best = (value, step, copy.deepcopy(self.actor.state_dict()), rms)
+            self._best = (value, step, copy.deepcopy(self.actor.state_dict()), rms, result)
 
     def start(self) -> None:
         """Evaluate the initial policy (the 'random policy' point of the curve) unless resuming."""
@@ -329,8 +331,9 @@ class Run:
             # a resumed, already finished run re-evaluates without adding a duplicate point to the curve
             self.evaluate(step, record=self._last_eval_step != step)
         assert self.last_eval is not None
+        final_eval = self.last_eval
         if self._best is not None and self._best[1] != self._last_eval_step:  # the best evaluation's policy
-            _, _, actor_state, rms_state = self._best
+            _, _, actor_state, rms_state, final_eval = self._best  # and its evaluation, not the last one's
             self.actor.load_state_dict(actor_state)
             if rms_state is not None and self.obs_rms is not None:
                 self.obs_rms.load_state_dict(rms_state)
@@ -340,7 +343,7 @@ class Run:
             critic=self.critic,
             obs_normalizer=self.obs_rms,
             history={k: list(v) for k, v in self.history.items()},
-            final_eval=self.last_eval,
+            final_eval=final_eval,
             logger=self.logger,
             env_steps=step,
             wall_time=self.wall_time,

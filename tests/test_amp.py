@@ -79,6 +79,19 @@ def test_gait_metrics_and_amp_score_judge_the_contact_pattern_and_the_speed():
     assert amp_score(_result(trotting, 0.5, fell=True), trot) == pytest.approx(0.0)  # fallen: standing still
 
 
+def test_notebook_09s_forward_score_is_the_shared_tracking_score_on_its_own_command():
+    from dataclasses import replace
+
+    from rlkit.course.public.nb09_go2_lab import forward_score
+
+    walking = _result(np.ones((4, 3, 4), bool), 0.4)  # 0.1 m/s slow: 80 %
+    assert forward_score(walking) == walking.tracking_score() == pytest.approx(80.0)
+    sideways = replace(walking, commands=np.tile([0.0, 0.4, 0.0], (3, 1)))  # asked 0.4 m/s left, went forward
+    assert sideways.tracking_score() == pytest.approx(100 * (1 - np.hypot(0.4, 0.4) / 0.4))
+    with pytest.raises(ValueError, match="forward command"):
+        forward_score(sideways)
+
+
 def test_amp_trains_the_discriminator_on_each_rollout_and_pays_task_plus_style(reference_answers):
     logger = Logger(None)
     rows: list[dict] = []

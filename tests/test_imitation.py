@@ -516,13 +516,63 @@ def test_behaviour_cloning_asks_for_the_students_loss():
         behaviour_cloning(demos, bc_loss=lambda actor, o, a: (actor(o) - a).square(), n_steps=1)
 
 
-def test_rlkits_pendulum_expert_dataset_loads_and_matches_its_provenance():
-    from rlkit.imitation.demos import find_dataset, minari_dir
+def test_demo_normalizer_has_the_demonstrations_moments():
+    demos, _ = _linear_demos(n=1_000)
+    from rlkit.imitation.bc import demo_normalizer
 
-    root = find_dataset("rlkit/pendulum/expert-v0", minari_dir())  # shipped in data/: missing is a failure
-    demos = load_demos("rlkit/pendulum/expert-v0", ENV, path=root)  # checksums verified against MANIFEST.json
-    assert demos.n_episodes == 25 and len(demos) == 25 * 200
+    rms = demo_normalizer(demos)
+    np.testing.assert_allclose(rms.mean, demos.obs.mean(axis=0), atol=1e-5)
+    np.testing.assert_allclose(rms.var, demos.obs.var(axis=0), rtol=1e-3)
+
+
+def test_the_bc_baseline_command_writes_its_table_with_provenance(tmp_path, monkeypatch, capsys):
+    """``python -m rlkit.imitation.bc``: BC from 25 of the Pendulum expert's episodes balances (a random policy
+    scores about -1,200, the expert -146), from 1 it does not; the table is registered with its command."""
+    from rlkit.data import load_curve
+    from rlkit.imitation.bc import baseline_name, main
+    from rlkit.imitation.demos import minari_dir
+    from rlkit.resolve import use_reference_answers
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_dir()))  # the shipped expert, outside the tmp data dir
+    monkeypatch.setenv("RLKIT_DATA", str(tmp_path))
+    with use_reference_answers():
+        assert main([ENV, "--episodes", "1", "25", "--seeds", "0", "--n-steps", "1500"]) == 0
+    table = load_curve(baseline_name(ENV))
+    by_k = dict(zip(table["expert_episodes"].tolist(), table["eval_return"].tolist()))
+    assert set(by_k) == {1, 25} and np.all(table["eval_length"] == 200)
+    assert by_k[25] > -300 and by_k[1] < by_k[25] - 300
+    prov = manifest()[baseline_name(ENV)]["provenance"]
+    assert prov["command"] == "python -m rlkit.imitation.bc Pendulum-v1 --episodes 1 25 --seeds 0 --n-steps 1500"
+    assert prov["config"]["dataset_id"] == "rlkit/pendulum/expert-v0"
+    assert "25 expert episodes" in capsys.readouterr().out
+
+
+# (dataset, env, its episodes' length when none ends early, the return above which it is an expert: a random
+# policy scores about -1,200 on Pendulum, -280 on HalfCheetah and -20 on Hopper (D4RL); the algorithm that made it)
+SHIPPED = [("rlkit/pendulum/expert-v0", "Pendulum-v1", 200, -200.0, "td3"),
+           ("rlkit/halfcheetah/expert-v0", "HalfCheetah-v5", 1000, 4_000.0, "td3"),
+           ("rlkit/hopper/expert-v0", "Hopper-v5", 1000, 2_000.0, "ppo")]
+
+
+@pytest.mark.parametrize(("dataset_id", "env_id", "length", "expert_above", "algorithm"), SHIPPED)
+def test_rlkits_expert_datasets_load_and_match_their_provenance(dataset_id, env_id, length, expert_above, algorithm):
+    from rlkit.imitation.demos import find_dataset, minari_dir
+    from rlkit.imitation.experts import EXPERTS
+
+    root = find_dataset(dataset_id, minari_dir())  # shipped in data/: missing is a failure
+    demos = load_demos(dataset_id, env_id, path=root)  # checksums verified against MANIFEST.json
+    assert demos.n_episodes == 25 and len(demos) == int(demos.episode_lengths.sum()) <= 25 * length
     assert demos.mean_return == pytest.approx(demos.metadata["mean_return"], rel=1e-9)
-    assert demos.mean_return > -200  # an expert: a random policy scores about -1200
-    meta = json.loads((root / "rlkit/pendulum/expert-v0/data/metadata.json").read_text())
-    assert meta["total_steps"] == len(demos) and meta["rlkit"]["policy"]["algorithm"] == "td3"
+    assert demos.mean_return > expert_above
+    meta = json.loads((root / dataset_id / "data/metadata.json").read_text())
+    assert meta["total_steps"] == len(demos) and meta["rlkit"]["policy"]["algorithm"] == algorithm
+    assert EXPERTS[(algorithm, env_id)]["dataset_id"] == dataset_id  # and the command that remakes it
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "HalfCheetah-v5", "Hopper-v5"])
+def test_each_gail_preset_names_a_shipped_dataset_of_its_env(env_id):
+    from rlkit.trainers import preset
+
+    cfg = preset("gail", env_id)
+    assert cfg.dataset_id in {d for d, e, *_ in SHIPPED if e == env_id}
+    assert load_demos(cfg.dataset_id, env_id).n_episodes >= cfg.expert_episodes

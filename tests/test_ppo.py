@@ -329,13 +329,22 @@ def test_presets_return_fresh_configs_and_name_unknown_pairs():
 def test_curves_writes_a_registered_csv_with_provenance(reference_answers, tmp_path, monkeypatch):
     from rlkit.curves import make_curves
     from rlkit.data import load_curve, manifest
+    from rlkit.logger import read_csv
 
     monkeypatch.setenv("RLKIT_DATA", str(tmp_path))
     name = make_curves("vpg", "CartPole-v1", [0, 1], log=lambda *_: None, total_steps=4000, eval_every=2000,
-                       eval_episodes=2)
+                       eval_episodes=2, log_dir=str(tmp_path / "logs"))
     curve = load_curve(name)
     assert sorted(set(curve["seed"].tolist())) == [0, 1]
     assert curve["env_steps"].max() == 4000 and np.all(np.isfinite(curve["eval_return"]))
+    # CartPole's episodes end when the pole falls: the mean eval length is a whole number of steps in [1, 500]
+    # per episode, and with a return of +1 per step it equals the eval return
+    assert np.all((curve["eval_length"] >= 1) & (curve["eval_length"] <= 500))
+    np.testing.assert_allclose(curve["eval_length"], curve["eval_return"], atol=0.01)
+    for seed in (0, 1):  # each seed's rows were written as it trained, its evaluations among them
+        rows = read_csv(tmp_path / "logs" / f"seed{seed}" / "progress.csv")
+        evals = rows["eval_return"][np.isfinite(rows["eval_return"])]
+        np.testing.assert_allclose(evals, curve["eval_return"][curve["seed"] == seed], atol=0.01)
     prov = manifest()[name]["provenance"]
     assert prov["command"].startswith("rlkit curves vpg CartPole-v1 --seeds 0 1") and prov["seeds"] == [0, 1]
     assert prov["config"]["total_steps"] == 4000 and "mean" in prov["notes"]
@@ -377,3 +386,5 @@ def test_keep_best_metric_hands_back_the_policy_of_the_best_evaluation(reference
     state = run.actor.state_dict()
     assert all(torch.equal(state[k], best[k]) for k in state)  # the policy of the 128-step evaluation
     assert not all(torch.equal(best[k], last[k]) for k in state)
+    # and final_eval is that policy's evaluation, not the last one's (what the expert datasets' provenance states)
+    assert run.final_eval.mean == run.history["eval_return"][1]

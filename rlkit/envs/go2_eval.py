@@ -75,6 +75,15 @@ class Go2EvalResult:
         alive = self.alive[:, :, None]
         return (self.contacts & alive).sum(0) / np.maximum(alive.sum(0), 1)
 
+    def tracking_score(self) -> float:
+        """The course's tracking score in percent, 100 (1 - e / |c|): e the mean over the robots of |c_xy - v_xy|,
+        v_xy a robot's mean planar velocity after the warm-up, a robot that fell counted as standing still; 100
+        is perfect tracking, 0 standing (or falling), 80 at 0.5 m/s is 0.1 m/s off on average."""
+        v = np.where(self.fell[:, None], 0.0, self.measured[:, :2])
+        c = self.commands[:, :2]
+        error = float(np.mean(np.linalg.norm(c - v, axis=1)))
+        return 100.0 * (1.0 - error / float(np.mean(np.linalg.norm(c, axis=1))))
+
     def summary(self) -> dict[str, float]:
         """Scalars for a table: fall rate, per-axis tracking error, mean foot clearance (m), mean power (W)."""
         out = {"fall_rate": self.fall_rate}

@@ -153,15 +153,6 @@ def gait_metrics(result: Go2EvalResult, reference: MotionClip) -> dict[str, floa
     return {**{f"sync_{k}": v for k, v in sync.items()}, "gait_match": gait_match(rows, reference.foot_contact)}
 
 
-def tracking_score(result: Go2EvalResult) -> float:
-    """Notebook 09's tracking score in percent, 100 (1 - e / |c|): e the mean over the robots of |c_xy - v_xy|,
-    v_xy a robot's mean planar velocity after the warm-up, a robot that fell counted as standing still."""
-    v = np.where(result.fell[:, None], 0.0, result.measured[:, :2])
-    c = result.commands[:, :2]
-    error = float(np.mean(np.linalg.norm(c - v, axis=1)))
-    return 100.0 * (1.0 - error / float(np.mean(np.linalg.norm(c, axis=1))))
-
-
 def evaluate_amp(policy: Callable[[np.ndarray], np.ndarray], cfg: AMPConfig, clip: MotionClip, seconds: float,
                  seed: int = 0, observation_fn: ObservationFn | None = None) -> Go2EvalResult:
     """12 robots holding ``cfg.command`` for ``seconds`` from the training reset noise (drawn from ``seed``),
@@ -176,7 +167,7 @@ def amp_score(result: Go2EvalResult, reference: MotionClip) -> float:
     """What AMP's training check scores, in percent: the lower of the tracking score (80 = 0.1 m/s off at
     0.5 m/s, falls as standing) and 100 x the gait match with the clip's contact pattern. Walking on command
     in the wrong gait, or in the right gait at the wrong speed, scores low."""
-    return min(tracking_score(result), 100.0 * gait_metrics(result, reference)["gait_match"])
+    return min(result.tracking_score(), 100.0 * gait_metrics(result, reference)["gait_match"])
 
 
 @dataclass

@@ -6,10 +6,18 @@
 
 The baseline GAIL is measured against (and a warm start for it). The returned actor is an ordinary rlkit
 actor: ``evaluate(torch_policy(actor), env_id, obs_normalizer=...)`` scores it.
+
+    python -m rlkit.imitation.bc HalfCheetah-v5 --episodes 10 --seeds 0 1 2   # data/imitation/bc_HalfCheetah-v5.csv
+
+fits BC on the first k episodes of the task's GAIL dataset (the preset's ``dataset_id``) over seeds and writes
+the deterministic eval returns, the baseline the GAIL curves of ``rlkit curves gail ENV`` are read beside.
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -24,7 +32,7 @@ from rlkit.nets import CategoricalActor, DeterministicActor, GaussianActor
 from rlkit.normalizer import RunningMeanStd
 from rlkit.run import torch_settings
 
-__all__ = ["behaviour_cloning", "make_actor"]
+__all__ = ["baseline_name", "bc_baseline", "behaviour_cloning", "demo_normalizer", "make_actor"]
 
 ACTORS = ("gaussian", "deterministic", "categorical")
 
@@ -109,3 +117,74 @@ def behaviour_cloning(
                 history.append(loss.item())
     actor.eval()
     return actor
+
+
+def demo_normalizer(demos: Demos) -> RunningMeanStd:
+    """An observation normalizer fitted on the demonstrations' observations (frozen for BC and its evaluation)."""
+    rms = RunningMeanStd(demos.obs.shape[1:])
+    rms.update(demos.obs.astype(np.float64))
+    return rms
+
+
+def bc_baseline(dataset_id: str, env_id: str, expert_episodes: int, seeds: Sequence[int], *, n_steps: int = 10_000,
+                actor: str = "gaussian", hidden: Sequence[int] = (64, 64), bc_loss: Callable[..., Any] | str | None
+                = None, eval_episodes: int = 10) -> list[dict[str, float]]:
+    """BC on the first ``expert_episodes`` of ``dataset_id``, one fit per seed, each scored by the course's
+    deterministic evaluation on ``env_id`` (the observations normalized by the demonstrations' statistics);
+    one row per seed (seed, expert_episodes, n_steps, eval_return, eval_std, eval_length, fit_s)."""
+    from rlkit.evaluation import evaluate, torch_policy
+    from rlkit.imitation.demos import load_demos
+
+    demos = load_demos(dataset_id, env_id, expert_episodes)
+    rms = demo_normalizer(demos)
+    rows = []
+    for seed in seeds:
+        start = time.perf_counter()
+        policy = behaviour_cloning(demos, actor, bc_loss=bc_loss, n_steps=n_steps, hidden=hidden,
+                                   obs_normalizer=rms, seed=int(seed))
+        fit_s = time.perf_counter() - start
+        result = evaluate(torch_policy(policy), env_id, n_episodes=eval_episodes, obs_normalizer=rms)
+        rows.append({"seed": int(seed), "expert_episodes": int(expert_episodes), "n_steps": int(n_steps),
+                     "eval_return": round(result.mean, 2), "eval_std": round(result.std, 2),
+                     "eval_length": float(np.mean(result.lengths)), "fit_s": round(fit_s, 1)})
+    return rows
+
+
+def baseline_name(env_id: str) -> str:
+    """Where the BC baseline of ``env_id`` lives under data/."""
+    return f"imitation/bc_{env_id.replace('/', '-')}.csv"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m rlkit.imitation.bc ENV --episodes K [K ...] --seeds ...``: the BC baseline into data/."""
+    from rlkit.data import write_curve
+    from rlkit.trainers import preset
+
+    parser = argparse.ArgumentParser(prog="python -m rlkit.imitation.bc", description=__doc__.split("\n")[0])
+    parser.add_argument("env_id", help="a task with a GAIL preset, e.g. HalfCheetah-v5")
+    parser.add_argument("--episodes", type=int, nargs="+", default=[10], help="expert episodes to fit on")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--n-steps", type=int, default=10_000, help="Adam steps of 256-transition minibatches")
+    args = parser.parse_args(argv)
+    try:
+        dataset_id = preset("gail", args.env_id).dataset_id
+    except KeyError as exc:
+        parser.error(str(exc.args[0]))
+    rows = []
+    for k in args.episodes:
+        rows += bc_baseline(dataset_id, args.env_id, k, args.seeds, n_steps=args.n_steps, bc_loss="reference")
+        returns = [r["eval_return"] for r in rows if r["expert_episodes"] == k]
+        print(f"BC {args.env_id}, {k} expert episodes: eval returns {returns}, mean {np.mean(returns):.1f}")
+    command = " ".join(["python -m rlkit.imitation.bc", args.env_id, "--episodes", *map(str, args.episodes),
+                        "--seeds", *map(str, args.seeds), "--n-steps", str(args.n_steps)])
+    name = baseline_name(args.env_id)
+    write_curve(name, rows, {"command": command, "seeds": list(args.seeds), "config": {
+        "dataset_id": dataset_id, "actor": "gaussian (64, 64) Tanh", "lr": 1e-3, "batch_size": 256,
+        "n_steps": args.n_steps, "obs_normalizer": "fitted on the demonstrations, frozen"},
+        "notes": f"BC baseline beside GAIL on {args.env_id}: deterministic eval on EVAL_SEEDS per seed"})
+    print(f"wrote data/{name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

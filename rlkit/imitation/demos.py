@@ -37,6 +37,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlkit.envs.factory import make_env
+
 __all__ = [
     "DATASETS_ENV",
     "Demos",
@@ -225,7 +227,7 @@ def record_dataset(
                                   "replace it, or bump the version (-v1, -v2, ...)")
         shutil.rmtree(target)
 
-    env = gym.make(env_id, **dict(env_kwargs or {}))
+    env = make_env(env_id, **dict(env_kwargs or {}))  # rlkit's: MuJoCo's settotalmass warning dropped
     act = _as_policy(policy, env, obs_normalizer)
     env.action_space.seed(episode_seeds[0])
     buffers = []
@@ -433,7 +435,7 @@ def load_demos(
     if spec_id is not None and spec_id != env_id:
         raise DemosError(f"{dataset_id} was recorded on {spec_id}, not {env_id}: load it with "
                          f"load_demos({dataset_id!r}, {spec_id!r}), or pick a dataset of {env_id}")
-    env = gym.make(env_id, **dict(env_kwargs or {}))
+    env = make_env(env_id, **dict(env_kwargs or {}))  # rlkit's: MuJoCo's settotalmass warning dropped
     try:
         _check_spaces(dataset, env, dataset_id, env_id)
     finally:

@@ -4,6 +4,7 @@ training takes the answer key's functions).
 
     python -m rlkit.imitation.experts td3 Pendulum-v1            # rlkit/pendulum/expert-v0, 25 episodes
     python -m rlkit.imitation.experts td3 HalfCheetah-v5         # rlkit/halfcheetah/expert-v0, 25 episodes
+    python -m rlkit.imitation.experts ppo Hopper-v5              # rlkit/hopper/expert-v0, 25 episodes
 
 Nothing can be downloaded, so this is where the demonstrations of notebooks 06 and 07 come from. The
 dataset's ``metadata.json`` (under ``"rlkit"``) and the manifest entry both say which policy made it (the
@@ -33,6 +34,12 @@ EXPERTS: dict[tuple[str, str], dict[str, Any]] = {
     ("td3", "Pendulum-v1"): {"dataset_id": "rlkit/pendulum/expert-v0", "n_episodes": 25, "train_seed": 0},
     ("td3", "HalfCheetah-v5"): {"dataset_id": "rlkit/halfcheetah/expert-v0", "n_episodes": 25, "train_seed": 0,
                                 "overrides": _LOCOMOTION_EXPERT},
+    # Hopper: PPO's preset, seed 1, for 500k steps, the best of its 10 evaluations recorded. Measured here: the
+    # same with the preset's 1M steps ended at 1,269 (its best, 25 episodes of 1,279 that fall at ~390 steps,
+    # though that seed's reference curve reached 3,234 at 400k); TD3 with 128-128 nets, as for HalfCheetah, was
+    # at 255-365 from 60k to 140k steps and was stopped. A stronger Hopper expert is a TD3 run of issue 10's.
+    ("ppo", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v0", "n_episodes": 25, "train_seed": 1,
+                           "overrides": {"total_steps": 500_000, "keep_best_metric": ("eval_return", "max")}},
 }
 
 

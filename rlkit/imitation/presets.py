@@ -24,4 +24,8 @@ PRESETS: dict[tuple[str, str], Any] = {
     # above -200 after 61k steps (-168, -151; -125, -124 at 119k); with all 25 episodes seeds 0-2 did too.
     ("gail", "Pendulum-v1"): _from_ppo("Pendulum-v1", total_steps=200_000, disc_lr=1e-3,
                                        dataset_id="rlkit/pendulum/expert-v0", expert_episodes=4),
+    # The locomotion targets of issue 11: PPO's preset for the task, D on (s, a), 10 of the expert's 25 episodes.
+    ("gail", "HalfCheetah-v5"): _from_ppo("HalfCheetah-v5", dataset_id="rlkit/halfcheetah/expert-v0",
+                                          expert_episodes=10),
+    ("gail", "Hopper-v5"): _from_ppo("Hopper-v5", dataset_id="rlkit/hopper/expert-v0", expert_episodes=10),
 }

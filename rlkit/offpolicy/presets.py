@@ -18,6 +18,10 @@ _PENDULUM = {"total_steps": 20_000, "eval_every": 2_000, "learning_starts": 1_00
              "actor_lr": 1e-3, "critic_lr": 1e-3, "hidden": (64, 64), "buffer_size": 200_000}
 # MuJoCo locomotion: CleanRL's defaults (256x256, lr 3e-4, tau 0.005, batch 256, noise 0.1), 10k warm-up.
 _LOCOMOTION = {"total_steps": 1_000_000, "eval_every": 25_000, "learning_starts": 10_000}
+# HalfCheetah within 20 minutes per seed on one core: 128-128 nets (256-256 updates at ~140/s, README "Speed"),
+# 200k env steps at one update each, evaluated every 20k. Seed 0's first measurement: TD3 5,069 at 160k steps
+# and 180k steps in 19.6 min, DDPG 4,219 at 180k.
+_HALFCHEETAH = {**_LOCOMOTION, "total_steps": 200_000, "eval_every": 20_000, "hidden": (128, 128)}
 
 PRESETS: dict[tuple[str, str], Any] = {
     ("ddpg", "Pendulum-v1"): DDPGConfig(**_PENDULUM),
@@ -29,8 +33,8 @@ PRESETS: dict[tuple[str, str], Any] = {
                                                 stop_at_return=1000.0),
     ("td3", "InvertedPendulum-v5"): TD3Config(total_steps=50_000, eval_every=5_000, learning_starts=1_000,
                                               hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3, stop_at_return=1000.0),
-    ("ddpg", "HalfCheetah-v5"): DDPGConfig(**_LOCOMOTION),
-    ("td3", "HalfCheetah-v5"): TD3Config(**_LOCOMOTION),
+    ("ddpg", "HalfCheetah-v5"): DDPGConfig(**_HALFCHEETAH),
+    ("td3", "HalfCheetah-v5"): TD3Config(**_HALFCHEETAH),
     ("td3", "Hopper-v5"): TD3Config(**_LOCOMOTION),
 }
 

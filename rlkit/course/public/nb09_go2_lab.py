@@ -136,12 +136,14 @@ def self_check_run(export: Any, observation_fn: Callable[[Any], Any]) -> dict[st
 
 
 def forward_score(result: Any) -> float:
-    """The tracking score in percent, 100 (1 - e / 0.5): e the mean over the robots of |(0.5, 0) - v_xy| (m/s),
-    v_xy a robot's mean planar velocity after the first second, a robot that fell counted as standing still.
-    100 is perfect tracking, 0 is standing (or falling), 80 is 0.1 m/s off on average."""
-    v = np.where(result.fell[:, None], 0.0, result.measured[:, :2])
-    error = float(np.mean(np.linalg.norm(np.asarray(FORWARD_COMMAND[:2]) - v, axis=1)))
-    return 100.0 * (1.0 - error / FORWARD_COMMAND[0])
+    """The tracking score in percent of a :func:`forward_eval`, 100 (1 - e / 0.5): e the mean over the robots of
+    |(0.5, 0) - v_xy| (m/s), v_xy a robot's mean planar velocity after the first second, a robot that fell
+    counted as standing still. 100 is perfect tracking, 0 is standing (or falling), 80 is 0.1 m/s off on
+    average (``Go2EvalResult.tracking_score``, on the forward command)."""
+    if not np.allclose(result.commands[:, :2], FORWARD_COMMAND[:2]):
+        raise ValueError("forward_score scores an evaluation of the forward command (forward_eval's); use "
+                         "result.tracking_score() for other commands")
+    return result.tracking_score()
 
 
 def weights_problem(weights: Any, reward_fns: Any) -> str:
