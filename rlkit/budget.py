@@ -65,13 +65,14 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
         # reference functions get there in 6k-8k steps); demo_*: the notebook's own TD3 and DDPG runs of the
         # overestimation section (none while grading: the grader trains train_seeds itself); eval_episodes: per
         # evaluation in those runs (the preset's 10 in full); bias_episodes: eval episodes the critic's
-        # estimates are measured on
+        # estimates are measured on; cheetah_steps: section 9's short TD3 run on HalfCheetah-v5 (none while
+        # grading)
         "smoke": {"train_steps": 1_500, "train_seeds": (0,), "demo_seeds": (0,), "demo_steps": 1_500,
-                  "eval_episodes": 2, "bias_episodes": 1},
+                  "eval_episodes": 2, "bias_episodes": 1, "cheetah_steps": 1_000},
         "grade": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (), "demo_steps": 0,
-                  "eval_episodes": 1, "bias_episodes": 1},
+                  "eval_episodes": 1, "bias_episodes": 1, "cheetah_steps": 0},
         "full": {"train_steps": 10_000, "train_seeds": (0, 1, 2), "demo_seeds": (0, 1, 2), "demo_steps": 20_000,
-                 "eval_episodes": 10, "bias_episodes": 5},
+                 "eval_episodes": 10, "bias_episodes": 5, "cheetah_steps": 20_000},
     },
     "05_d4pg": {
         # train_*: the graded D4PG check (Pendulum-v1, each seed stops once an evaluation reaches -200; the

@@ -19,8 +19,8 @@ _PENDULUM = {"total_steps": 20_000, "eval_every": 2_000, "learning_starts": 1_00
 # MuJoCo locomotion: CleanRL's defaults (256x256, lr 3e-4, tau 0.005, batch 256, noise 0.1), 10k warm-up.
 _LOCOMOTION = {"total_steps": 1_000_000, "eval_every": 25_000, "learning_starts": 10_000}
 # HalfCheetah within 20 minutes per seed on one core: 128-128 nets (256-256 updates at ~140/s, README "Speed"),
-# 200k env steps at one update each, evaluated every 20k. Seed 0's first measurement: TD3 5,069 at 160k steps
-# and 180k steps in 19.6 min, DDPG 4,219 at 180k.
+# 200k env steps at one update each, evaluated every 20k. Measured over 3 seeds, one core each (README, notebook 04
+# section 9): the last evaluation within 20 min averages TD3 5,647 and DDPG 4,920; a seed's run takes 20-24 min.
 _HALFCHEETAH = {**_LOCOMOTION, "total_steps": 200_000, "eval_every": 20_000, "hidden": (128, 128)}
 
 PRESETS: dict[tuple[str, str], Any] = {
