@@ -26,11 +26,11 @@ _HISTORY = ("env_steps", "wall_time", "eval_return", "eval_std")
 
 def curve_name(algo: str, env_id: str, variant: str | None = None) -> str:
     """Where the reference curve of ``algo`` (or its ``variant``, an ablation's arm) on ``env_id`` lives under
-    data/ (a namespace's "/" becomes "-")."""
+    data/ (a namespace's "/" and the "dmc:" prefix's ":" become "-", so every name is a portable file name)."""
     if variant is not None and not re.fullmatch(r"[a-z0-9][a-z0-9.+-]*", variant):
         raise ValueError(f"variant {variant!r}: use lower-case letters, digits, '.', '+' and '-' (e.g. 'no-nstep')")
     label = algo.lower() if variant is None else f"{algo.lower()}-{variant}"
-    return f"curves/{label}_{env_id.replace('/', '-')}.csv"
+    return f"curves/{label}_{env_id.replace('/', '-').replace(':', '-')}.csv"
 
 
 def task_eval_fn(env_id: str) -> Any:

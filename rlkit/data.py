@@ -168,6 +168,16 @@ def load_curve(name: str | Path) -> dict[str, np.ndarray]:
     return read_csv(data_path(name))
 
 
+def seed_runs(curve: Mapping[str, np.ndarray]) -> dict[int, dict[str, np.ndarray]]:
+    """A multi-seed curve split by its ``seed`` column: ``{seed: {column: that seed's rows}}``, seeds ascending,
+    each seed's rows in file order (how every table of the notebooks reads a curve of 3 seeds)."""
+    if "seed" not in curve:
+        raise ValueError(f"seed_runs: the curve has no 'seed' column (columns: {sorted(curve)}); "
+                         "pass a curve written by `rlkit curves` or data.history_rows")
+    seeds = np.asarray(curve["seed"])
+    return {int(s): {k: np.asarray(v)[seeds == s] for k, v in curve.items()} for s in np.unique(seeds)}
+
+
 def _cell(value: Any) -> str:
     """Deterministic CSV text for a value: integers as integers, floats by shortest round-trip repr."""
     if isinstance(value, (bool, np.bool_)):

@@ -72,3 +72,21 @@ def test_actor_settings_are_checked():
         train_d4pg("Pendulum-v1", D4PGConfig(**{**TINY, "address": "h:1"}), progress=False)
     with pytest.raises(ValueError, match=r"engine='spark' must be 'process' or 'ray'"):
         train_d4pg("Pendulum-v1", D4PGConfig(**{**TINY, "engine": "spark", "actors": 1}), progress=False)
+
+
+def test_halfcheetah_preset_differs_from_ddpgs_only_in_d4pgs_changes():
+    # the README's "D4PG vs DDPG at equal env steps" holds only if every DDPG field is the same
+    import dataclasses
+
+    from rlkit.offpolicy.d4pg import support_bounds
+    from rlkit.offpolicy.ddpg import DDPGConfig
+
+    d4pg, ddpg = preset("d4pg", "HalfCheetah-v5"), preset("ddpg", "HalfCheetah-v5")
+    differ = {f.name for f in dataclasses.fields(DDPGConfig) if getattr(d4pg, f.name) != getattr(ddpg, f.name)}
+    assert differ == {"n_step"}, differ  # OffPolicyConfig.n_step: 1 for DDPG, the paper's 5 for D4PG
+    assert (d4pg.distributional, d4pg.n_step, d4pg.prioritized, d4pg.num_envs) == (True, 5, False, 1)
+    # the support covers a return of 8 per step held forever at gamma 0.99, and the untrained policy's values
+    assert d4pg.v_min < 0 < 8 / (1 - d4pg.gamma) <= d4pg.v_max
+    walker = preset("d4pg", "dmc:walker-walk")
+    assert (walker.v_min, walker.v_max) == (-150.0, 150.0)  # acme's support for dm_control
+    assert walker.v_min <= support_bounds(1.0, walker.gamma)[0] and support_bounds(1.0, walker.gamma)[1] <= walker.v_max

@@ -59,6 +59,23 @@ def test_write_and_load_curve(data_dir):
     assert data.verify_all() == []
 
 
+def test_seed_runs_splits_interleaved_seeds_in_file_order():
+    # seeds written out of order and interleaved; each seed's rows must come back in the order they were written
+    per_seed = {2: [(0, -5.0), (10, 3.0)], 0: [(0, 1.0), (10, 2.0), (20, 4.0)], 1: [(0, 7.0)]}
+    order = [(2, 0), (0, 0), (0, 1), (1, 0), (2, 1), (0, 2)]
+    curve = {"seed": np.array([s for s, _ in order], dtype=float),
+             "env_steps": np.array([per_seed[s][i][0] for s, i in order], dtype=float),
+             "eval_return": np.array([per_seed[s][i][1] for s, i in order])}
+    runs = data.seed_runs(curve)
+    assert list(runs) == [0, 1, 2]
+    for seed, rows in per_seed.items():
+        np.testing.assert_array_equal(runs[seed]["env_steps"], [t for t, _ in rows])
+        np.testing.assert_array_equal(runs[seed]["eval_return"], [r for _, r in rows])
+        np.testing.assert_array_equal(runs[seed]["seed"], [seed] * len(rows))
+    with pytest.raises(ValueError, match="no 'seed' column"):
+        data.seed_runs({"env_steps": np.zeros(2)})
+
+
 def test_missing_file_names_it_and_its_command(data_dir):
     f = data_dir / "gone.csv"
     f.write_text("x\n1\n")

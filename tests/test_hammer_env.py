@@ -355,6 +355,7 @@ def test_reference_curves_of_the_hammer_carry_success_and_terms():
 
     assert curve_name("ppo", "rlkit/Hammer-v0") == "curves/ppo_rlkit-Hammer-v0.csv"
     assert curve_name("ppo", "HalfCheetah-v5") == "curves/ppo_HalfCheetah-v5.csv"  # unchanged
+    assert curve_name("d4pg", "dmc:walker-walk") == "curves/d4pg_dmc-walker-walk.csv"  # no ':' in a file name
     assert task_eval_fn("CartPole-v1") is None
     assert callable(task_eval_fn("rlkit/HammerBadWeights-v0"))
 

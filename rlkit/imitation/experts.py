@@ -27,7 +27,7 @@ __all__ = ["EXPERTS", "expert_dataset_id", "make_expert_dataset"]
 RECORD_SEED = 20_000  # episode i of a dataset is reset with 20_000 + i: disjoint from training and EVAL_SEEDS
 # (algo, env_id) -> how its dataset is made: the preset with ``overrides``, trained from ``train_seed``; the best
 # evaluated policy is recorded (keep_best_metric). The locomotion experts: TD3 with 128-128 nets for 200k steps,
-# about 20 minutes on one core (HalfCheetah-v5: 5,190 at 180k steps in the first measurement, README "Speed").
+# about 20 minutes on one core (HalfCheetah-v5: the policy of 180k steps is recorded, 5,166 on the eval seeds).
 _LOCOMOTION_EXPERT = {"hidden": (128, 128), "total_steps": 200_000, "eval_every": 20_000,
                       "keep_best_metric": ("eval_return", "max")}
 EXPERTS: dict[tuple[str, str], dict[str, Any]] = {

@@ -22,6 +22,13 @@ _LOCOMOTION = {"total_steps": 1_000_000, "eval_every": 25_000, "learning_starts"
 # 200k env steps at one update each, evaluated every 20k. Measured over 3 seeds, one core each (README, notebook 04
 # section 9): the last evaluation within 20 min averages TD3 5,647 and DDPG 4,920; a seed's run takes 20-24 min.
 _HALFCHEETAH = {**_LOCOMOTION, "total_steps": 200_000, "eval_every": 20_000, "hidden": (128, 128)}
+# D4PG on HalfCheetah: DDPG's preset above (equal env steps, nets, learning rates), plus the four changes at acme's
+# settings (51 atoms, n = 5). A good policy earns 6-8 per step, so the discounted value at gamma 0.99 lies near
+# 600-800 and an untrained one slightly below 0: 51 atoms on [-100, 900], 20 apart.
+_D4PG_HALFCHEETAH = {**_HALFCHEETAH, "v_min": -100.0, "v_max": 900.0}
+# dm_control walker-walk (the paper's domain): rewards in [0, 1] over 1000 steps, so acme's support [-150, 150]
+# at gamma 0.99 (support_bounds(1, 0.99) gives +-100) and HalfCheetah's nets and step budget per seed.
+_D4PG_WALKER = {**_LOCOMOTION, "total_steps": 150_000, "eval_every": 15_000, "hidden": (128, 128)}
 
 PRESETS: dict[tuple[str, str], Any] = {
     ("ddpg", "Pendulum-v1"): DDPGConfig(**_PENDULUM),
@@ -35,6 +42,8 @@ PRESETS: dict[tuple[str, str], Any] = {
                                               hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3, stop_at_return=1000.0),
     ("ddpg", "HalfCheetah-v5"): DDPGConfig(**_HALFCHEETAH),
     ("td3", "HalfCheetah-v5"): TD3Config(**_HALFCHEETAH),
+    ("d4pg", "HalfCheetah-v5"): D4PGConfig(**_D4PG_HALFCHEETAH),
     ("td3", "Hopper-v5"): TD3Config(**_LOCOMOTION),
+    ("d4pg", "dmc:walker-walk"): D4PGConfig(**_D4PG_WALKER),
 }
 
