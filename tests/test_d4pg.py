@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
-from rlkit.offpolicy.d4pg import D4PGConfig, train_d4pg
+from rlkit.offpolicy.d4pg import D4PGConfig, support_bounds, train_d4pg
+from rlkit.offpolicy.ddpg import DDPGConfig
 from rlkit.trainers import get_trainer, preset
 
 TINY = {"hidden": (16, 16), "batch_size": 32, "learning_starts": 64, "eval_every": 100, "eval_episodes": 1,
@@ -76,11 +79,6 @@ def test_actor_settings_are_checked():
 
 def test_halfcheetah_preset_differs_from_ddpgs_only_in_d4pgs_changes():
     # the README's "D4PG vs DDPG at equal env steps" holds only if every DDPG field is the same
-    import dataclasses
-
-    from rlkit.offpolicy.d4pg import support_bounds
-    from rlkit.offpolicy.ddpg import DDPGConfig
-
     d4pg, ddpg = preset("d4pg", "HalfCheetah-v5"), preset("ddpg", "HalfCheetah-v5")
     differ = {f.name for f in dataclasses.fields(DDPGConfig) if getattr(d4pg, f.name) != getattr(ddpg, f.name)}
     assert differ == {"n_step"}, differ  # OffPolicyConfig.n_step: 1 for DDPG, the paper's 5 for D4PG
@@ -89,4 +87,5 @@ def test_halfcheetah_preset_differs_from_ddpgs_only_in_d4pgs_changes():
     assert d4pg.v_min < 0 < 8 / (1 - d4pg.gamma) <= d4pg.v_max
     walker = preset("d4pg", "dmc:walker-walk")
     assert (walker.v_min, walker.v_max) == (-150.0, 150.0)  # acme's support for dm_control
-    assert walker.v_min <= support_bounds(1.0, walker.gamma)[0] and support_bounds(1.0, walker.gamma)[1] <= walker.v_max
+    low, high = support_bounds(1.0, walker.gamma)  # rewards in [0, 1]
+    assert walker.v_min <= low and high <= walker.v_max
