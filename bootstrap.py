@@ -143,6 +143,7 @@ TIER_PATTERNS = {
 }
 BUNDLE_TIERS = {"doctor": "setup doctor", "bundle": "bundle tests"}
 PYTEST_OPTS = ("-p", "no:cacheprovider")
+SLOWEST = ("--durations=10",)  # each pytest tier of the repo ends with its 10 slowest steps: where CI's time goes
 
 
 def tier_of(test_file: str) -> str:
@@ -171,10 +172,11 @@ def test_tiers(py: Path) -> list[tuple[str, str, list[list[str]]]]:
     files = tier_files()
     commands = {
         "lint": [[py_, "-m", "ruff", "check", "."], [py_, "-m", "rlkit", "course", "build", "--check"]],
-        "unit": [[py_, "-m", "pytest", *files["unit"], *PYTEST_OPTS]],
-        "corpus": [[py_, "-m", "pytest", *files["corpus"], *PYTEST_OPTS]],
-        "nbval": [[py_, "-m", "pytest", "solutions", "--nbval-lax", "--nbval-cell-timeout=600", *PYTEST_OPTS]],
-        "grading": [[py_, "-m", "pytest", *files["grading"], *PYTEST_OPTS]],
+        "unit": [[py_, "-m", "pytest", *files["unit"], *PYTEST_OPTS, *SLOWEST]],
+        "corpus": [[py_, "-m", "pytest", *files["corpus"], *PYTEST_OPTS, *SLOWEST]],
+        "nbval": [[py_, "-m", "pytest", "solutions", "--nbval-lax", "--nbval-cell-timeout=600", *PYTEST_OPTS,
+                   *SLOWEST]],
+        "grading": [[py_, "-m", "pytest", *files["grading"], *PYTEST_OPTS, *SLOWEST]],
     }
     return [(name, TIERS[name], commands[name]) for name in TIERS
             if name not in files or files[name]]  # a pytest tier without test files is left out

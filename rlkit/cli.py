@@ -158,7 +158,7 @@ def _parse_sets(items: list[str]) -> dict[str, object]:
 
 
 def _curves(args: argparse.Namespace) -> int:
-    from rlkit.curves import make_curves
+    from rlkit.curves import CheckpointMismatchError, make_curves
 
     overrides = _parse_sets(args.set)
     for field in ("actors", "engine", "address"):  # the off-policy trainers' actor processes (D4PG's K actors)
@@ -166,8 +166,9 @@ def _curves(args: argparse.Namespace) -> int:
             overrides[field] = getattr(args, field)
     try:
         make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant, log_dir=args.log_dir,
-                    **overrides)
-    except (KeyError, TypeError, ConnectionError) as exc:  # a bad name or field, a Ray address that does not answer
+                    checkpoint_dir=args.checkpoint_dir, **overrides)
+    except (KeyError, TypeError, ConnectionError, CheckpointMismatchError) as exc:  # a bad name or field, a Ray address
+        # that does not answer, a checkpoint dir of another run
         print(f"error: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
     return 0
@@ -268,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "written to curves/ALGO-VARIANT_ENV.csv instead of the preset's curve")
     p.add_argument("--log-dir", default=None, help="write each seed's rows as it trains to "
                    "LOG_DIR/seed<N>/progress.csv (to watch a long run; the curve is written at the end)")
+    p.add_argument("--checkpoint-dir", default=None, help="checkpoint each seed to CHECKPOINT_DIR/seed<N> (every "
+                   "checkpoint_every env steps); the same command again resumes each seed where it stopped")
     p.add_argument("--actors", type=int, default=None, help="ddpg/td3/d4pg: actor processes collecting while the "
                    "learner learns (config field actors; 0: none)")
     p.add_argument("--engine", choices=("process", "ray"), default=None, help="where the actors run (ray: pip "

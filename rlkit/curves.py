@@ -3,7 +3,8 @@ return vs env steps and wall time to data/.
 
 ``rlkit curves ppo HalfCheetah-v5 --seeds 0 1 2 -j 2`` trains each seed in its own process (one torch thread
 each), then writes ``data/curves/ppo_HalfCheetah-v5.csv`` (seed, env_steps, wall_s, eval_return, eval_std) and
-its provenance (command, seeds, config, versions, machine, final returns) into data/MANIFEST.json.
+its provenance (command, seeds, config, versions, machine, final returns) into data/MANIFEST.json. A run of
+hours takes ``--checkpoint-dir DIR``: each seed checkpoints to ``DIR/seed<N>``, and the same command again resumes.
 
 Tasks with measures of their own add columns: the hammer envs (``rlkit curves ppo rlkit/Hammer-v0``, written
 to ``curves/ppo_rlkit-Hammer-v0.csv``) log ``success_rate``, ``nail_depth`` and each reward term's
@@ -17,9 +18,10 @@ import re
 import statistics
 import sys
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
-__all__ = ["curve_name", "make_curves", "task_eval_fn", "train_seed"]
+__all__ = ["CheckpointMismatchError", "claim_checkpoint_dir", "curve_name", "make_curves", "task_eval_fn", "train_seed"]
 
 _HISTORY = ("env_steps", "wall_time", "eval_return", "eval_std")
 
@@ -49,11 +51,10 @@ def task_eval_fn(env_id: str) -> Any:
 
 
 def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any],
-               log_dir: str | None = None) -> dict[str, Any]:
+               log_dir: str | None = None, checkpoint_dir: str | None = None) -> dict[str, Any]:
     """Train one seed of the preset with the trainer the registry names; return its curve and summary (runs in a
-    worker process). With ``log_dir`` the run's rows go to ``log_dir/seed<seed>/progress.csv`` as it trains."""
-    from pathlib import Path
-
+    worker process). With ``log_dir`` the run's rows go to ``log_dir/seed<seed>/progress.csv`` as it trains;
+    with ``checkpoint_dir`` it checkpoints to ``checkpoint_dir/seed<seed>`` and resumes from there."""
     from rlkit.logger import Logger
     from rlkit.trainers import get_trainer, preset
 
@@ -63,18 +64,53 @@ def train_seed(algo: str, env_id: str, seed: int, overrides: dict[str, Any],
     kwargs: dict[str, Any] = {"eval_fn": eval_fn} if eval_fn is not None else {}
     if log_dir is not None:
         kwargs["logger"] = Logger(Path(log_dir) / f"seed{seed}", tensorboard=False)
+    if checkpoint_dir is not None:
+        kwargs["checkpoint_dir"] = claim_checkpoint_dir(Path(checkpoint_dir) / f"seed{seed}", algo, env_id, cfg)
     result = trainer.train(env_id, cfg, progress=False, **kwargs)
     return {"seed": seed, "history": result.history, "steps_per_s": result.steps_per_s,
             "wall_time": result.wall_time, "final": result.final_eval.mean, "config": asdict(cfg)}
 
 
+class CheckpointMismatchError(ValueError):
+    """A checkpoint directory that holds another run's checkpoints (another trainer, task or config)."""
+
+
+def claim_checkpoint_dir(directory: Path, algo: str, env_id: str, cfg: Any) -> Path:
+    """``directory`` for one seed's checkpoints, holding ``run.json`` (trainer, task, config): a rerun resumes
+    only a run of the same command, and any other gets an error naming the fields that differ."""
+    import json
+
+    wanted = json.loads(json.dumps({"algo": algo, "env_id": env_id, "config": asdict(cfg)}, default=str))
+    path = directory / "run.json"
+    if path.is_file():
+        held = json.loads(path.read_text())
+        if held != wanted:
+            fields = sorted({k for k in {*held.get("config", {}), *wanted["config"]}
+                             if held.get("config", {}).get(k) != wanted["config"].get(k)})
+            what = fields or [k for k in ("algo", "env_id") if held.get(k) != wanted[k]]
+            raise CheckpointMismatchError(
+                f"{directory} holds the checkpoints of another run ({held.get('algo')} {held.get('env_id')}; "
+                f"differing: {', '.join(what)}): pass a fresh --checkpoint-dir, or rerun the command that made it "
+                "to resume")
+    else:
+        directory.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(wanted, indent=1, sort_keys=True))
+        tmp.replace(path)
+    return directory
+
+
 def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: Any = print,
-                variant: str | None = None, log_dir: str | None = None, **overrides: Any) -> str:
+                variant: str | None = None, log_dir: str | None = None, checkpoint_dir: str | None = None,
+                **overrides: Any) -> str:
     """Train ``seeds`` (``jobs`` at a time) and write the reference curve; returns its data/ name. ``log_dir``:
-    each seed's rows as it trains (to watch a long run), in ``log_dir/seed<seed>/progress.csv``."""
+    each seed's rows as it trains (to watch a long run), in ``log_dir/seed<seed>/progress.csv``.
+    ``checkpoint_dir``: each seed checkpoints to ``checkpoint_dir/seed<seed>`` every ``checkpoint_every`` env
+    steps, and the same command run again resumes every seed where its newest checkpoint left off (a run of
+    hours survives an interrupt; a finished seed is only evaluated again)."""
     from rlkit.data import write_curve
 
-    args = [(algo, env_id, s, overrides, log_dir) for s in seeds]
+    args = [(algo, env_id, s, overrides, log_dir, checkpoint_dir) for s in seeds]
     if jobs > 1:
         with mp.get_context("spawn").Pool(min(jobs, len(seeds))) as pool:
             runs = pool.starmap(train_seed, args)
@@ -97,6 +133,9 @@ def make_curves(algo: str, env_id: str, seeds: list[int], jobs: int = 1, log: An
              f"{ {r['seed']: round(r['final'], 1) for r in runs} }, mean {statistics.mean(finals):.1f}; wall minutes "
              f"per seed {[round(r['wall_time'] / 60, 1) for r in runs]} with {jobs} seed(s) at a time; "
              f"training steps/s {[round(r['steps_per_s']) for r in runs]}")
+    if checkpoint_dir is not None:
+        notes += (f"; checkpointed every {config.get('checkpoint_every')} env steps (--checkpoint-dir): a seed resumed "
+                  "after an interrupt counts the wall time of its segments, not the steps it redid")
     if all("success_rate" in r["history"] for r in runs):
         notes += (f"; final success rate per seed { {r['seed']: r['history']['success_rate'][-1] for r in runs} }, "
                   f"first eval step with success >= 0.8 per seed "

@@ -350,6 +350,35 @@ def test_curves_writes_a_registered_csv_with_provenance(reference_answers, tmp_p
     assert prov["config"]["total_steps"] == 4000 and "mean" in prov["notes"]
 
 
+def test_curves_with_a_checkpoint_dir_resume_where_a_seed_stopped(reference_answers, tmp_path, monkeypatch, capsys):
+    """`rlkit curves --checkpoint-dir`: the same command again resumes each seed from its newest checkpoint (here
+    the 2k one, the newer deleted as if the run had died after it), and a different command refuses the dir."""
+    from rlkit.cli import main
+    from rlkit.curves import CheckpointMismatchError, make_curves
+    from rlkit.data import load_curve
+
+    monkeypatch.setenv("RLKIT_DATA", str(tmp_path))
+    ckpt = tmp_path / "ckpt"
+    settings = dict(total_steps=4000, eval_every=2000, eval_episodes=2, checkpoint_every=2000)
+    whole = load_curve(make_curves("vpg", "CartPole-v1", [0], log=lambda *_: None, checkpoint_dir=str(ckpt),
+                                   **settings))
+    files = sorted((ckpt / "seed0").glob("ckpt_*.pt"))
+    assert [f.name for f in files] == ["ckpt_0000002000.pt", "ckpt_0000004000.pt"], files
+    files[-1].unlink()  # the run "died" after its 2k checkpoint
+    resumed = load_curve(make_curves("vpg", "CartPole-v1", [0], log=lambda *_: None, checkpoint_dir=str(ckpt),
+                                     **settings))
+    assert resumed["env_steps"].tolist() == whole["env_steps"].tolist() == [0, 2000, 4000]
+    # the evaluations before the checkpoint come back from it, with their wall times; training then goes on
+    np.testing.assert_array_equal(resumed["eval_return"][:2], whole["eval_return"][:2])
+    np.testing.assert_array_equal(resumed["wall_s"][:2], whole["wall_s"][:2])
+    assert resumed["wall_s"][2] > resumed["wall_s"][1]
+    with pytest.raises(CheckpointMismatchError, match=r"differing: eval_episodes.*fresh --checkpoint-dir"):
+        make_curves("vpg", "CartPole-v1", [0], log=lambda *_: None, checkpoint_dir=str(ckpt),
+                    **{**settings, "eval_episodes": 3})
+    assert main(["curves", "ppo", "CartPole-v1", "--seeds", "0", "--checkpoint-dir", str(ckpt)]) == 2
+    assert "holds the checkpoints of another run (vpg CartPole-v1" in capsys.readouterr().err
+
+
 def test_stop_at_metric_ends_training_at_the_first_evaluation_that_passes_it(reference_answers):
     """The grader's early stop: an eval_fn measure crossing its bar ends the run at that evaluation."""
     calls = []
