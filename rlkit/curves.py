@@ -80,6 +80,8 @@ def claim_checkpoint_dir(directory: Path, algo: str, env_id: str, cfg: Any) -> P
     only a run of the same command, and any other gets an error naming the fields that differ."""
     import json
 
+    from rlkit.atomic import atomic_write_text
+
     wanted = json.loads(json.dumps({"algo": algo, "env_id": env_id, "config": asdict(cfg)}, default=str))
     path = directory / "run.json"
     if path.is_file():
@@ -94,9 +96,7 @@ def claim_checkpoint_dir(directory: Path, algo: str, env_id: str, cfg: Any) -> P
                 "to resume")
     else:
         directory.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(wanted, indent=1, sort_keys=True))
-        tmp.replace(path)
+        atomic_write_text(path, json.dumps(wanted, indent=1, sort_keys=True))
     return directory
 
 
