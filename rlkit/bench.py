@@ -14,6 +14,11 @@ policy delay 2, target noise 0.2 clipped at 0.5, tau 0.005, Adam at 3e-4, the sa
 shapes), each sampling from a replay of the same random transitions, alternating rounds in the same process.
 It prints updates/s of each, their ratio, and the update's achieved GFLOP/s (an analytic count, see
 :func:`ddpg_update_flops`) against a 256x256x256 float32 matmul timed in the same rounds: the machine's limit.
+
+``rlkit bench time-to-return`` trains, where ``ddpg-vs-sb3`` only times updates: rlkit's TD3 preset for
+HalfCheetah-v5 and SB3's TD3 with RL Zoo's settings, each until an evaluation reaches a return (3000), two
+processes at a time so that both contenders run under the same load; it prints the training time to that
+return of each and their ratio.
 """
 
 from __future__ import annotations
@@ -28,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BenchRow", "ddpg_update_flops", "ddpg_vs_sb3", "go2_throughput", "go2_training", "matmul_gflops",
-           "ppo_vs_sb3", "raw_env_rate"]
+__all__ = ["RL_ZOO_TD3", "BenchRow", "ddpg_update_flops", "ddpg_vs_sb3", "go2_throughput", "go2_training",
+           "matmul_gflops", "ppo_vs_sb3", "raw_env_rate", "time_to_return"]
 
 
 @dataclass
@@ -411,3 +416,141 @@ def actors_scaling(env_id: str = "Pendulum-v1", actor_counts: tuple[int, ...] = 
         path = write_curve(f"bench/actors_{env_id}.csv", rows, {"command": command, "seed": seed})
         log(f"wrote {path}")
     return rows
+
+
+# -- time to a return: rlkit's TD3 preset against SB3's TD3 with RL Zoo's settings ------------------------------
+
+# RL Zoo's td3.yml for the MuJoCo tasks (HalfCheetah among them): 400-300 nets, Adam 1e-3, batch 256, Gaussian
+# action noise 0.1, one gradient step per env step after 10k random steps (SB3's TD3 defaults for the rest:
+# tau 0.005, gamma 0.99, policy delay 2, target noise 0.2 clipped at 0.5)
+RL_ZOO_TD3 = {"net_arch": [400, 300], "learning_rate": 1e-3, "batch_size": 256, "noise_std": 0.1,
+              "learning_starts": 10_000, "buffer_size": 1_000_000}
+
+
+def _to_target_rlkit(env_id: str, seed: int, target: float, max_steps: int, eval_every: int) -> dict[str, Any]:
+    """rlkit's TD3 preset on ``env_id``, stopped at its first evaluation >= ``target``: the evaluation curve
+    (env steps, return, wall seconds) and, when it got there, its training seconds (collection + update)."""
+    from rlkit.offpolicy import train_td3
+    from rlkit.trainers import preset
+
+    cfg = preset("td3", env_id, total_steps=max_steps, eval_every=eval_every, stop_at_return=target, seed=seed)
+    run = train_td3(env_id, cfg, progress=False)
+    hist = run.history
+    evals = [(int(s), float(r), float(w)) for s, r, w in zip(hist["env_steps"], hist["eval_return"], hist["wall_time"])]
+    train_s = sum(run.timings.get(k, 0.0) for k in ("env", "policy", "update"))  # the run stops at the target
+    hit = (evals[-1][0], train_s) if evals and evals[-1][1] >= target else None
+    return {"contender": "rlkit", "seed": seed, "evals": evals, "hit": hit}
+
+
+def _to_target_sb3(env_id: str, seed: int, target: float, max_steps: int, eval_every: int) -> dict[str, Any]:
+    """SB3's TD3 with RL Zoo's settings on ``env_id``, evaluated like rlkit's runs (deterministic, the fixed
+    eval seeds) every ``eval_every`` env steps, stopped at its first evaluation >= ``target``."""
+    import torch
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from rlkit.envs import make_env
+    from rlkit.evaluation import evaluate
+
+    torch.set_num_threads(1)
+    env, eval_env = make_env(env_id), make_env(env_id)
+    act_dim = int(env.action_space.shape[0])
+    zoo = RL_ZOO_TD3
+    model = TD3("MlpPolicy", env, learning_rate=zoo["learning_rate"], buffer_size=zoo["buffer_size"],
+                learning_starts=zoo["learning_starts"], batch_size=zoo["batch_size"], train_freq=1, gradient_steps=1,
+                action_noise=NormalActionNoise(np.zeros(act_dim), zoo["noise_std"] * np.ones(act_dim)),
+                policy_kwargs={"net_arch": list(zoo["net_arch"])}, seed=seed, device="cpu", verbose=0)
+    evals: list[tuple[int, float, float]] = []
+    hit: list[tuple[int, float]] = []
+
+    class EvalToTarget(BaseCallback):
+        """Evaluate every ``eval_every`` env steps off the training clock; stop once the target is reached."""
+
+        def _on_training_start(self) -> None:
+            self.start, self.eval_s = time.perf_counter(), 0.0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps % eval_every:
+                return True
+            t0 = time.perf_counter()
+            result = evaluate(lambda obs: self.model.predict(obs, deterministic=True)[0], eval_env)
+            now = time.perf_counter()
+            self.eval_s += now - t0
+            evals.append((int(self.num_timesteps), float(result.mean), now - self.start))
+            if result.mean >= target:
+                hit.append((int(self.num_timesteps), now - self.start - self.eval_s))
+            return result.mean < target
+
+    model.learn(total_timesteps=max_steps, callback=EvalToTarget())
+    env.close()
+    eval_env.close()
+    return {"contender": "sb3", "seed": seed, "evals": evals, "hit": hit[0] if hit else None}
+
+
+def _to_target(job: tuple[str, str, int, float, int, int]) -> dict[str, Any]:
+    contender, env_id, seed, target, max_steps, eval_every = job
+    run = _to_target_rlkit if contender == "rlkit" else _to_target_sb3
+    return run(env_id, seed, target, max_steps, eval_every)
+
+
+def time_to_return(env_id: str = "HalfCheetah-v5", target: float = 3000.0, seeds: tuple[int, ...] = (0,),
+                   max_steps: int = 300_000, eval_every: int = 10_000, write: bool = True,
+                   log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Train rlkit's TD3 preset and SB3's TD3 with RL Zoo's settings on ``env_id`` until an evaluation reaches
+    ``target`` (or ``max_steps``), two processes at a time (one core and one torch thread each, so both
+    contenders share the machine's load alike); print env steps and training seconds to the target per seed
+    and the ratio SB3 / rlkit of the median seconds (training: collection and updates, evaluations left out).
+    ``write``: the evaluation curves go to ``data/bench/td3_time_to_return_<env>.csv`` with their provenance."""
+    import multiprocessing as mp
+
+    try:
+        import stable_baselines3
+    except ModuleNotFoundError:
+        raise SystemExit("rlkit bench time-to-return needs Stable-Baselines3: pip install stable-baselines3==2.9.2 "
+                         "(python3 bootstrap.py setup installs it)") from None
+    from rlkit.data import write_curve
+    from rlkit.trainers import preset
+
+    cfg = preset("td3", env_id)
+    log(f"time-to-return on {env_id}, target {target:,.0f}: rlkit TD3 preset (hidden {list(cfg.hidden)}, lr "
+        f"{cfg.actor_lr:g}, batch {cfg.batch_size}, warm-up {cfg.learning_starts:,}) against SB3 "
+        f"{stable_baselines3.__version__} TD3 with RL Zoo's settings (hidden {RL_ZOO_TD3['net_arch']}, lr "
+        f"{RL_ZOO_TD3['learning_rate']:g}, batch {RL_ZOO_TD3['batch_size']}, warm-up "
+        f"{RL_ZOO_TD3['learning_starts']:,}); seeds {list(seeds)}, evaluation every {eval_every:,} env steps "
+        f"(10 fixed eval seeds, deterministic), at most {max_steps:,} steps; 2 processes at a time, 1 thread each")
+    jobs = [(c, env_id, s, target, max_steps, eval_every) for s in seeds for c in ("rlkit", "sb3")]
+    with mp.get_context("spawn").Pool(2) as pool:
+        runs = pool.map(_to_target, jobs, chunksize=1)
+    rows: list[dict[str, Any]] = []
+    reached: dict[str, list[tuple[int, float] | None]] = {"rlkit": [], "sb3": []}
+    for run in runs:
+        for step, ret, wall_s in run["evals"]:
+            rows.append({"contender": run["contender"], "seed": run["seed"], "env_steps": step,
+                         "eval_return": round(ret, 1), "wall_s": round(wall_s, 1)})
+        hit = run["hit"]
+        reached[run["contender"]].append(hit)
+        best = max((r for _, r, _ in run["evals"]), default=float("nan"))
+        where = (f"{hit[0]:,} env steps, {hit[1]:,.0f} s ({hit[1] / 60:.1f} min) of training" if hit
+                 else f"not reached in {max_steps:,} steps (best evaluation {best:,.0f})")
+        log(f"  {run['contender']:5s} seed {run['seed']}: {where}")
+    out: dict[str, Any] = {"env_id": env_id, "target": target, "seeds": list(seeds), "reached": reached}
+    if all(reached["rlkit"]) and all(reached["sb3"]):
+        med = {k: statistics.median(h[1] for h in v if h) for k, v in reached.items()}
+        steps = {k: statistics.median(h[0] for h in v if h) for k, v in reached.items()}
+        out["ratio"] = med["sb3"] / med["rlkit"]
+        log(f"\nmedian training time to {target:,.0f}: rlkit {med['rlkit'] / 60:.1f} min ({steps['rlkit']:,.0f} env "
+            f"steps), SB3 {med['sb3'] / 60:.1f} min ({steps['sb3']:,.0f} env steps): SB3 / rlkit = {out['ratio']:.2f}x")
+    else:
+        log(f"\nnot every run reached {target:,.0f}: no ratio (raise --steps)")
+    if write:
+        command = (f"rlkit bench time-to-return --env-id {env_id} --target {target:g} --seeds "
+                   f"{' '.join(map(str, seeds))} --steps {max_steps}")
+        path = write_curve(f"bench/td3_time_to_return_{env_id}.csv", rows,
+                           {"command": command, "seeds": list(seeds), "sb3": stable_baselines3.__version__,
+                            "rlkit_hidden": list(cfg.hidden),
+                            "sb3_settings": RL_ZOO_TD3,
+                            "ratio_sb3_over_rlkit": round(out["ratio"], 3) if "ratio" in out else None})
+        log(f"wrote {path}")
+    return out
+

@@ -190,6 +190,9 @@ def _bench(args: argparse.Namespace) -> int:
         bench.go2_training(steps=args.steps or 307_200, rounds=args.rounds)
     if args.what == "actors":
         bench.actors_scaling(args.env_id or "Pendulum-v1", seconds=args.seconds, train_steps=args.steps or 6_000)
+    if args.what == "time-to-return":
+        bench.time_to_return(args.env_id or "HalfCheetah-v5", target=args.target, seeds=tuple(args.seeds),
+                             max_steps=args.steps or 300_000)
     return 0
 
 
@@ -280,13 +283,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_reference_answers(_curves))
 
     p = sub.add_parser("bench", help="throughput benchmarks, printed as ratios within one run")
-    p.add_argument("what", choices=("ppo-vs-sb3", "ddpg-vs-sb3", "go2", "go2-ppo", "actors"))
-    p.add_argument("--env-id", default=None, help="ppo-vs-sb3: default HalfCheetah-v5; actors: Pendulum-v1")
+    p.add_argument("what", choices=("ppo-vs-sb3", "ddpg-vs-sb3", "go2", "go2-ppo", "actors", "time-to-return"))
+    p.add_argument("--env-id", default=None, help="ppo-vs-sb3, time-to-return: default HalfCheetah-v5; actors: "
+                   "Pendulum-v1")
+    p.add_argument("--target", type=float, default=3000.0, help="time-to-return: the evaluation return to reach")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="time-to-return: training seeds (each "
+                   "trains both contenders)")
     p.add_argument("--seconds", type=float, default=5.0, help="actors: seconds of collection per actor count")
     p.add_argument("--num-envs", type=int, default=256, help="go2: robots stepped together")
     p.add_argument("--steps", type=int, default=None, help="env steps per round and contender "
                    "(default 100,000; go2: 51,200 per variant; go2-ppo: 307,200; ddpg-vs-sb3: gradient steps, "
-                   "default 1,000; actors: env steps of each D4PG run, default 6,000)")
+                   "default 1,000; actors: env steps of each D4PG run, default 6,000; time-to-return: the most env "
+                   "steps per run, default 300,000)")
     p.add_argument("--threads", type=int, default=1, help="ddpg-vs-sb3: torch threads of both contenders")
     p.add_argument("--rounds", type=int, default=3, help="alternating rounds (medians are reported)")
     p.set_defaults(func=_reference_answers(_bench))

@@ -85,3 +85,25 @@ def test_actors_bench_measures_collection_and_training_per_actor_count(reference
         assert row["wall_s"] > 0 and row["steps_per_s"] > 0 and row["updates_per_s"] > 0
         assert -2000 < row["final_eval"] <= 0  # Pendulum's returns
     assert any("collection alone, 1 actor" in line for line in lines)
+
+
+def test_time_to_return_trains_both_contenders_until_an_evaluation_reaches_the_target():
+    """`rlkit bench time-to-return` with tiny settings: each contender stops at its first evaluation at or above
+    the target (any return, here: the first evaluation after the start), its training seconds leave the
+    evaluations out, and the ratio is SB3's seconds over rlkit's; a target no run reaches gives no ratio."""
+    from rlkit.bench import time_to_return
+
+    lines: list[str] = []
+    out = time_to_return("Pendulum-v1", target=-1e9, max_steps=3_000, eval_every=1_000, write=False,
+                         log=lines.append)
+    (rlkit_hit,), (sb3_hit,) = out["reached"]["rlkit"], out["reached"]["sb3"]
+    assert rlkit_hit[0] == sb3_hit[0] == 1_000  # stopped there, not at 3,000
+    assert rlkit_hit[1] > 0 and sb3_hit[1] > 0
+    assert out["ratio"] == sb3_hit[1] / rlkit_hit[1]
+    assert any("SB3 / rlkit =" in line for line in lines)
+
+    lines.clear()
+    out = time_to_return("Pendulum-v1", target=1e9, max_steps=1_000, eval_every=1_000, write=False,
+                         log=lines.append)
+    assert out["reached"] == {"rlkit": [None], "sb3": [None]} and "ratio" not in out
+    assert any("not reached in 1,000 steps" in line for line in lines)

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.slow
 
 ASSIGNMENT = "07_amp"
 FULL = 29.0
-OPTIONS = dict(seed=7, jobs=1, cell_timeout_s=180, test_timeout_s=60, memory_mb=3000)
+OPTIONS = dict(seed=7, jobs=2, cell_timeout_s=180, test_timeout_s=60, memory_mb=3000)
 TRAINING = "amp_trot"
 PIECES_CHECKS = {"ppo_surrogate", "ppo_value_loss", "ppo_gae", "observation", "tracking_lin_vel", "tracking_ang_vel"}
 OBS_CHECKS = {"amp_obs_layout", "amp_obs_rotation", "amp_obs_batch_state_untouched"}
