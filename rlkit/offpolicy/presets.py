@@ -46,6 +46,10 @@ PRESETS: dict[tuple[str, str], Any] = {
     ("ddpg", "HalfCheetah-v5"): DDPGConfig(**_HALFCHEETAH),
     ("td3", "HalfCheetah-v5"): TD3Config(**_HALFCHEETAH),
     ("d4pg", "HalfCheetah-v5"): D4PGConfig(**_D4PG_HALFCHEETAH),
+    # Hopper: CleanRL's TD3 as published (256-256, 1M steps). Measured to 350k steps (3 seeds, three processes on
+    # the 2 cores, ~53 env steps/s each): seed 1 hops the full 1,000 steps at 3,097-3,370 from 200k on; seeds 0
+    # and 2 fall forward after 115-155 steps at 280-350 from 50k to 350k. At gamma 0.99 that dive (~2.3 per step
+    # for ~130 steps) is worth ~168 discounted against standing's ~100, so it is a stable local optimum.
     ("td3", "Hopper-v5"): TD3Config(**_LOCOMOTION),
     ("d4pg", "dmc:walker-walk"): D4PGConfig(**_D4PG_WALKER),
 }
