@@ -37,6 +37,16 @@ __all__ = ["RL_ZOO_TD3", "BenchRow", "ddpg_update_flops", "ddpg_vs_sb3", "go2_th
            "matmul_gflops", "ppo_vs_sb3", "raw_env_rate", "time_to_return"]
 
 
+def _require_sb3(what: str) -> Any:
+    """The ``stable_baselines3`` module, or an exit naming the bench that needs it and how to install it."""
+    try:
+        import stable_baselines3
+    except ModuleNotFoundError:
+        raise SystemExit(f"rlkit bench {what} needs Stable-Baselines3: pip install stable-baselines3==2.9.2 "
+                         "(python3 bootstrap.py setup installs it)") from None
+    return stable_baselines3
+
+
 @dataclass
 class BenchRow:
     """One measured contender: steps/s of each round and their median."""
@@ -110,11 +120,7 @@ def ppo_vs_sb3(env_id: str = "HalfCheetah-v5", steps: int = 100_000, rounds: int
 
     from rlkit.onpolicy.ppo import PPOConfig
 
-    try:
-        import stable_baselines3
-    except ModuleNotFoundError:
-        raise SystemExit("rlkit bench ppo-vs-sb3 needs Stable-Baselines3: pip install stable-baselines3==2.9.2 "
-                         "(python3 bootstrap.py setup installs it)") from None
+    stable_baselines3 = _require_sb3("ppo-vs-sb3")
     cfg = config or PPOConfig()
     torch.set_num_threads(1)  # both contenders on one torch thread (rlkit's trainer sets the same)
     log(f"ppo-vs-sb3 on {env_id}: {cfg.num_envs} envs x {cfg.num_steps} steps, minibatch {cfg.minibatch}, "
@@ -275,11 +281,7 @@ def ddpg_vs_sb3(updates: int = 1_000, rounds: int = 3, threads: int = 1, config:
     from rlkit.offpolicy.ddpg import TD3Config
     from rlkit.run import torch_settings
 
-    try:
-        import stable_baselines3
-    except ModuleNotFoundError:
-        raise SystemExit("rlkit bench ddpg-vs-sb3 needs Stable-Baselines3: pip install stable-baselines3==2.9.2 "
-                         "(python3 bootstrap.py setup installs it)") from None
+    stable_baselines3 = _require_sb3("ddpg-vs-sb3")
     cfg = config or TD3Config()
     if cfg.actor_lr != cfg.critic_lr:
         raise ValueError(f"SB3 takes one learning rate; the config has actor_lr={cfg.actor_lr} and "
@@ -504,11 +506,7 @@ def time_to_return(env_id: str = "HalfCheetah-v5", target: float = 3000.0, seeds
     ``write``: the evaluation curves go to ``data/bench/td3_time_to_return_<env>.csv`` with their provenance."""
     import multiprocessing as mp
 
-    try:
-        import stable_baselines3
-    except ModuleNotFoundError:
-        raise SystemExit("rlkit bench time-to-return needs Stable-Baselines3: pip install stable-baselines3==2.9.2 "
-                         "(python3 bootstrap.py setup installs it)") from None
+    stable_baselines3 = _require_sb3("time-to-return")
     from rlkit.data import write_curve
     from rlkit.trainers import preset
 
@@ -536,8 +534,8 @@ def time_to_return(env_id: str = "HalfCheetah-v5", target: float = 3000.0, seeds
         log(f"  {run['contender']:5s} seed {run['seed']}: {where}")
     out: dict[str, Any] = {"env_id": env_id, "target": target, "seeds": list(seeds), "reached": reached}
     if all(reached["rlkit"]) and all(reached["sb3"]):
-        med = {k: statistics.median(h[1] for h in v if h) for k, v in reached.items()}
-        steps = {k: statistics.median(h[0] for h in v if h) for k, v in reached.items()}
+        med = {k: statistics.median(h[1] for h in v) for k, v in reached.items()}
+        steps = {k: statistics.median(h[0] for h in v) for k, v in reached.items()}
         out["ratio"] = med["sb3"] / med["rlkit"]
         log(f"\nmedian training time to {target:,.0f}: rlkit {med['rlkit'] / 60:.1f} min ({steps['rlkit']:,.0f} env "
             f"steps), SB3 {med['sb3'] / 60:.1f} min ({steps['sb3']:,.0f} env steps): SB3 / rlkit = {out['ratio']:.2f}x")
