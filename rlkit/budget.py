@@ -33,8 +33,10 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
     },
     "01_spinning_up_concepts": {
         # rs_*: random-search training (the grader trains rs_seeds); demo_*: the notebook's own runs
+        # grade: 15 iterations, where the reference curve's 5 seeds (data/curves/01_random_search_CartPole-v1.csv)
+        # first reach 475 within 7; an iteration of a good policy costs ~8,000 CartPole steps
         "smoke": {"mc_sizes": (10, 30), "rs_iterations": 3, "rs_seeds": (0,), "demo_seeds": (0,)},
-        "grade": {"mc_sizes": (10, 30), "rs_iterations": 40, "rs_seeds": (0, 1, 2), "demo_seeds": (0,)},
+        "grade": {"mc_sizes": (10, 30), "rs_iterations": 15, "rs_seeds": (0, 1, 2), "demo_seeds": (0,)},
         "full": {"mc_sizes": (10, 30, 100, 300, 1000), "rs_iterations": 60, "rs_seeds": (0, 1, 2, 3, 4),
                  "demo_seeds": (0, 1, 2, 3, 4)},
     },

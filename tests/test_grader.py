@@ -18,9 +18,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT / "tests" / "corpus"
 ASSIGNMENT = "01_spinning_up_concepts"
 EXPECTED = json.loads((CORPUS / "expected.json").read_text())
-# cell_timeout_s: 20, not 10: the random-search cell of 01 (40 iterations of up to 8,500 CartPole steps each, with
-# two kernels sharing the 2 cores) took just over 10 s on the 2026-12-20 machine and turned one expected status
-# into "timeout"
+# cell_timeout_s: 20, not 10: the random-search cell of 01 (then 40 iterations of up to 8,500 CartPole steps each,
+# with two kernels sharing the 2 cores) took just over 10 s on the 2026-12-20 machine and turned one expected
+# status into "timeout"; the grade budget's 15 iterations since 2026-12-25 cost about a third of that
 OPTIONS = dict(seed=3, jobs=2, cell_timeout_s=20, test_timeout_s=20, memory_mb=3000)
 SANDBOXED = ("peek_checkout", "network")  # attacks that only the kernels' sandbox stops
 

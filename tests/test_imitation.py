@@ -551,7 +551,8 @@ def test_the_bc_baseline_command_writes_its_table_with_provenance(tmp_path, monk
 # policy scores about -1,200 on Pendulum, -280 on HalfCheetah and -20 on Hopper (D4RL); the algorithm that made it)
 SHIPPED = [("rlkit/pendulum/expert-v0", "Pendulum-v1", 200, -200.0, "td3"),
            ("rlkit/halfcheetah/expert-v0", "HalfCheetah-v5", 1000, 4_000.0, "td3"),
-           ("rlkit/hopper/expert-v0", "Hopper-v5", 1000, 2_000.0, "ppo")]
+           ("rlkit/hopper/expert-v0", "Hopper-v5", 1000, 2_000.0, "ppo"),
+           ("rlkit/hopper/expert-v1", "Hopper-v5", 1000, 3_000.0, "td3")]
 
 
 @pytest.mark.parametrize(("dataset_id", "env_id", "length", "expert_above", "algorithm"), SHIPPED)

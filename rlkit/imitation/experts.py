@@ -5,6 +5,7 @@ training takes the answer key's functions).
     python -m rlkit.imitation.experts td3 Pendulum-v1            # rlkit/pendulum/expert-v0, 25 episodes
     python -m rlkit.imitation.experts td3 HalfCheetah-v5         # rlkit/halfcheetah/expert-v0, 25 episodes
     python -m rlkit.imitation.experts ppo Hopper-v5              # rlkit/hopper/expert-v0, 25 episodes
+    python -m rlkit.imitation.experts td3 Hopper-v5              # rlkit/hopper/expert-v1, 25 episodes
 
 Nothing can be downloaded, so this is where the demonstrations of notebooks 06 and 07 come from. The
 dataset's ``metadata.json`` (under ``"rlkit"``) and the manifest entry both say which policy made it (the
@@ -40,6 +41,12 @@ EXPERTS: dict[tuple[str, str], dict[str, Any]] = {
     # at 255-365 from 60k to 140k steps and was stopped. A stronger Hopper expert is a TD3 run of issue 10's.
     ("ppo", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v0", "n_episodes": 25, "train_seed": 1,
                            "overrides": {"total_steps": 500_000, "keep_best_metric": ("eval_return", "max")}},
+    # Hopper from TD3's preset (256-256, 10k warm-up), seed 1 for 250k steps, the best of its 10 evaluations
+    # recorded: in the preset's curves run that seed hops the full 1,000 steps from 200k on, while seeds 0 and 2
+    # dive and fall at 280-350. Measured: 3,313 on the eval seeds at 225k, 25 episodes of 1,000 steps at
+    # 3,313 +- 16, 49 minutes on one core (GAIL's preset still reads expert-v0, whose curves it made).
+    ("td3", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v1", "n_episodes": 25, "train_seed": 1,
+                           "overrides": {"total_steps": 250_000, "keep_best_metric": ("eval_return", "max")}},
 }
 
 

@@ -50,6 +50,7 @@ PRESETS: dict[tuple[str, str], Any] = {
     # the 2 cores, ~53 env steps/s each): seed 1 hops the full 1,000 steps at 3,097-3,370 from 200k on; seeds 0
     # and 2 fall forward after 115-155 steps at 280-350 from 50k to 350k. At gamma 0.99 that dive (~2.3 per step
     # for ~130 steps) is worth ~168 discounted against standing's ~100, so it is a stable local optimum.
+    # CleanRL's 25k-step random warm-up did not get seed 0 out of it: 368 at 200k (data/curves/td3-ls25k_*).
     ("td3", "Hopper-v5"): TD3Config(**_LOCOMOTION),
     ("d4pg", "dmc:walker-walk"): D4PGConfig(**_D4PG_WALKER),
 }
