@@ -38,7 +38,7 @@ EXPERTS: dict[tuple[str, str], dict[str, Any]] = {
     # Hopper: PPO's preset, seed 1, for 500k steps, the best of its 10 evaluations recorded. Measured here: the
     # same with the preset's 1M steps ended at 1,269 (its best, 25 episodes of 1,279 that fall at ~390 steps,
     # though that seed's reference curve reached 3,234 at 400k); TD3 with 128-128 nets, as for HalfCheetah, was
-    # at 255-365 from 60k to 140k steps and was stopped. A stronger Hopper expert is a TD3 run of issue 10's.
+    # at 255-365 from 60k to 140k steps and was stopped. The stronger Hopper expert is TD3's, expert-v1 below.
     ("ppo", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v0", "n_episodes": 25, "train_seed": 1,
                            "overrides": {"total_steps": 500_000, "keep_best_metric": ("eval_return", "max")}},
     # Hopper from TD3's preset (256-256, 10k warm-up), seed 1 for 250k steps, the best of its 10 evaluations
