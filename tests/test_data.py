@@ -87,3 +87,84 @@ def test_missing_file_names_it_and_its_command(data_dir):
         data.data_path("never.csv")
     with pytest.raises(ValueError):
         data.register(f.parent.parent / "outside.csv", PROV)
+
+
+def _curves_command(command: str) -> tuple[str, str, dict, str | None]:
+    """``rlkit curves ALGO ENV [--seeds ..] [-j N] [--set k=v ..] [--variant V]`` -> (algo, env, overrides, variant)."""
+    import shlex
+
+    from rlkit.cli import _parse_sets
+
+    tokens = shlex.split(command)[2:]
+    algo, env_id, rest = tokens[0], tokens[1], tokens[2:]
+    sets, variant, i = [], None, 0
+    while i < len(rest):
+        if rest[i] == "--seeds":
+            i += 1
+            while i < len(rest) and not rest[i].startswith("-"):
+                i += 1
+            continue
+        assert rest[i] in ("--set", "--variant", "-j", "--log-dir", "--checkpoint-dir"), f"{command}: {rest[i]}"
+        if rest[i] == "--set":
+            sets.append(rest[i + 1])
+        elif rest[i] == "--variant":
+            variant = rest[i + 1]
+        i += 2
+    return algo, env_id, _parse_sets(sets), variant
+
+
+def test_every_shipped_curve_is_remade_by_its_command_from_todays_presets():
+    """Each data/curves file made by ``rlkit curves`` carries the command that remakes it: its name is the one that
+    command writes, and the preset with its ``--set`` overrides is the config the file records. A preset changed
+    after its curve was made (the file no longer reproducible by its command) fails here. A field the file lacks
+    was added to the config later and must hold its default (the behaviour the file was made with)."""
+    from dataclasses import MISSING, asdict, fields
+
+    from rlkit.curves import curve_name
+    from rlkit.trainers import preset
+
+    checked = 0
+    for key, entry in sorted(data.manifest().items()):
+        command = entry["provenance"]["command"]
+        if not command.startswith("rlkit curves "):
+            continue
+        algo, env_id, overrides, variant = _curves_command(command)
+        written = curve_name(algo, env_id, variant)
+        assert written == key, f"{key}: its command writes {written}"
+        cfg = preset(algo, env_id, **overrides)
+        now = json.loads(json.dumps({k: v for k, v in asdict(cfg).items() if k != "seed"}))
+        recorded = entry["provenance"]["config"]
+        defaults = {f.name: f.default for f in fields(cfg) if f.default is not MISSING}
+        for name, value in now.items():
+            if name in recorded:
+                assert recorded[name] == value, f"{key}: {name} is {recorded[name]!r} in the file, {value!r} now"
+            else:
+                assert name in defaults and json.loads(json.dumps(defaults[name])) == value, (
+                    f"{key}: {name} = {value!r} is neither recorded nor the default")
+        checked += 1
+    assert checked >= 30  # the course's reference curves, not an empty manifest
+
+
+def test_every_shipped_bc_table_names_the_dataset_its_command_fits():
+    """``python -m rlkit.imitation.bc ENV ...`` fits the GAIL preset's dataset unless ``--dataset-id`` names
+    another (then ``--variant`` names the table): the table's recorded dataset and name must be what the command
+    gives today, or the baseline beside GAIL's curve is another expert's."""
+    import shlex
+
+    from rlkit.imitation.bc import baseline_name
+    from rlkit.trainers import preset
+
+    checked = 0
+    for key, entry in sorted(data.manifest().items()):
+        command = entry["provenance"]["command"]
+        if not command.startswith("python -m rlkit.imitation.bc "):
+            continue
+        tokens = shlex.split(command)
+        env_id = tokens[3]
+        option = {tokens[i]: tokens[i + 1] for i in range(4, len(tokens) - 1) if tokens[i] in ("--dataset-id",
+                                                                                              "--variant")}
+        assert baseline_name(env_id, option.get("--variant")) == key
+        dataset_id = option.get("--dataset-id", preset("gail", env_id).dataset_id)
+        assert entry["provenance"]["config"]["dataset_id"] == dataset_id, key
+        checked += 1
+    assert checked >= 4  # Pendulum, HalfCheetah, Hopper and Hopper's expert-v0

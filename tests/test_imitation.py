@@ -545,6 +545,17 @@ def test_the_bc_baseline_command_writes_its_table_with_provenance(tmp_path, monk
     assert prov["command"] == "python -m rlkit.imitation.bc Pendulum-v1 --episodes 1 25 --seeds 0 --n-steps 1500"
     assert prov["config"]["dataset_id"] == "rlkit/pendulum/expert-v0"
     assert "25 expert episodes" in capsys.readouterr().out
+    # another dataset than the preset's is a variant, in a table of its own beside the preset's baseline
+    with pytest.raises(SystemExit):
+        main([ENV, "--dataset-id", "rlkit/pendulum/expert-v0"])
+    assert "--dataset-id needs --variant" in capsys.readouterr().err
+    with use_reference_answers():
+        assert main([ENV, "--episodes", "25", "--seeds", "0", "--n-steps", "100", "--dataset-id",
+                     "rlkit/pendulum/expert-v0", "--variant", "other"]) == 0
+    assert baseline_name(ENV, "other") == f"imitation/bc-other_{ENV}.csv" != baseline_name(ENV)
+    assert manifest()[baseline_name(ENV, "other")]["provenance"]["command"].endswith(
+        "--dataset-id rlkit/pendulum/expert-v0 --variant other")
+    assert len(load_curve(baseline_name(ENV))["eval_return"]) == 2  # the preset's table is untouched
 
 
 # (dataset, env, its episodes' length when none ends early, the return above which it is an expert: a random

@@ -150,9 +150,10 @@ def bc_baseline(dataset_id: str, env_id: str, expert_episodes: int, seeds: Seque
     return rows
 
 
-def baseline_name(env_id: str) -> str:
-    """Where the BC baseline of ``env_id`` lives under data/."""
-    return f"imitation/bc_{env_id.replace('/', '-')}.csv"
+def baseline_name(env_id: str, variant: str | None = None) -> str:
+    """Where the BC baseline of ``env_id`` (fitted on the preset's dataset, or on a named variant's) lives in data/."""
+    prefix = f"bc-{variant}" if variant else "bc"
+    return f"imitation/{prefix}_{env_id.replace('/', '-')}.csv"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -165,9 +166,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, nargs="+", default=[10], help="expert episodes to fit on")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--n-steps", type=int, default=10_000, help="Adam steps of 256-transition minibatches")
+    parser.add_argument("--dataset-id", help="another Minari dataset of the task (default: the GAIL preset's)")
+    parser.add_argument("--variant", help="name the table bc-VARIANT_ENV.csv (required with --dataset-id)")
     args = parser.parse_args(argv)
+    if args.dataset_id and not args.variant:
+        parser.error("--dataset-id needs --variant NAME, so that the table does not replace the preset's baseline")
     try:
-        dataset_id = preset("gail", args.env_id).dataset_id
+        dataset_id = args.dataset_id or preset("gail", args.env_id).dataset_id
     except KeyError as exc:
         parser.error(str(exc.args[0]))
     rows = []
@@ -177,7 +182,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"BC {args.env_id}, {k} expert episodes: eval returns {returns}, mean {np.mean(returns):.1f}")
     command = " ".join(["python -m rlkit.imitation.bc", args.env_id, "--episodes", *map(str, args.episodes),
                         "--seeds", *map(str, args.seeds), "--n-steps", str(args.n_steps)])
-    name = baseline_name(args.env_id)
+    if args.dataset_id:
+        command += f" --dataset-id {args.dataset_id}"
+    if args.variant:
+        command += f" --variant {args.variant}"
+    name = baseline_name(args.env_id, args.variant)
     write_curve(name, rows, {"command": command, "seeds": list(args.seeds), "config": {
         "dataset_id": dataset_id, "actor": "gaussian (64, 64) Tanh", "lr": 1e-3, "batch_size": 256,
         "n_steps": args.n_steps, "obs_normalizer": "fitted on the demonstrations, frozen"},

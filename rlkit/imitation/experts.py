@@ -44,7 +44,7 @@ EXPERTS: dict[tuple[str, str], dict[str, Any]] = {
     # Hopper from TD3's preset (256-256, 10k warm-up), seed 1 for 250k steps, the best of its 10 evaluations
     # recorded: in the preset's curves run that seed hops the full 1,000 steps from 200k on, while seeds 0 and 2
     # dive and fall at 280-350. Measured: 3,313 on the eval seeds at 225k, 25 episodes of 1,000 steps at
-    # 3,313 +- 16, 49 minutes on one core (GAIL's preset still reads expert-v0, whose curves it made).
+    # 3,313 +- 16, 49 minutes on one core; GAIL's Hopper preset reads it.
     ("td3", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v1", "n_episodes": 25, "train_seed": 1,
                            "overrides": {"total_steps": 250_000, "keep_best_metric": ("eval_return", "max")}},
 }

@@ -27,5 +27,8 @@ PRESETS: dict[tuple[str, str], Any] = {
     # The locomotion targets of issue 11: PPO's preset for the task, D on (s, a), 10 of the expert's 25 episodes.
     ("gail", "HalfCheetah-v5"): _from_ppo("HalfCheetah-v5", dataset_id="rlkit/halfcheetah/expert-v0",
                                           expert_episodes=10),
-    ("gail", "Hopper-v5"): _from_ppo("Hopper-v5", dataset_id="rlkit/hopper/expert-v0", expert_episodes=10),
+    # Hopper from the TD3 expert expert-v1 (3,313 +- 16, every episode 1,000 steps): 3,335, 3,403, 3,143 after 1M
+    # steps (99 %). PPO's expert-v0 (2,195 +- 764, 14 of 25 episodes fall) gave 1,790, 3,000, 1,167 (90 %); its
+    # runs are kept as the variant expert-v0 (data/curves/gail-expert-v0_Hopper-v5.csv).
+    ("gail", "Hopper-v5"): _from_ppo("Hopper-v5", dataset_id="rlkit/hopper/expert-v1", expert_episodes=10),
 }
