@@ -81,8 +81,8 @@ def test_halfcheetah_preset_differs_from_ddpgs_only_in_d4pgs_changes():
     # the README's "D4PG vs DDPG at equal env steps" holds only if every DDPG field is the same
     d4pg, ddpg = preset("d4pg", "HalfCheetah-v5"), preset("ddpg", "HalfCheetah-v5")
     differ = {f.name for f in dataclasses.fields(DDPGConfig) if getattr(d4pg, f.name) != getattr(ddpg, f.name)}
-    assert differ == {"n_step"}, differ  # OffPolicyConfig.n_step: 1 for DDPG, the paper's 5 for D4PG
-    assert (d4pg.distributional, d4pg.n_step, d4pg.prioritized, d4pg.num_envs) == (True, 5, False, 1)
+    assert differ == set(), differ  # n_step too: 1-step beat acme's 5 on this task (data/curves/d4pg-n5_*)
+    assert (d4pg.distributional, d4pg.n_step, d4pg.prioritized, d4pg.num_envs) == (True, 1, False, 1)
     # the support covers a return of 8 per step held forever at gamma 0.99, and the untrained policy's values
     assert d4pg.v_min < 0 < 8 / (1 - d4pg.gamma) <= d4pg.v_max
     walker = preset("d4pg", "dmc:walker-walk")

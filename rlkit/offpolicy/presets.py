@@ -22,12 +22,14 @@ _LOCOMOTION = {"total_steps": 1_000_000, "eval_every": 25_000, "learning_starts"
 # 200k env steps at one update each, evaluated every 20k. Measured over 3 seeds, one core each (README, notebook 04
 # section 9): the last evaluation within 20 min averages TD3 5,647 and DDPG 4,920; a seed's run takes 20-24 min.
 _HALFCHEETAH = {**_LOCOMOTION, "total_steps": 200_000, "eval_every": 20_000, "hidden": (128, 128)}
-# D4PG on HalfCheetah: DDPG's preset above (equal env steps, nets, learning rates) plus two of the four changes at
-# acme's settings (51 atoms, n = 5; uniform replay and one actor, acme's defaults). A good policy earns 6-8 per
-# step, so the discounted value at gamma 0.99 lies near 600-800 and an untrained one slightly below 0: 51 atoms
-# on [-100, 900], 20 apart. Measured over 3 seeds (README, notebook 05 section 10): 4,427 after 200k steps against
-# DDPG's 5,066 (about one standard error apart), 19-22 min per seed.
-_D4PG_HALFCHEETAH = {**_HALFCHEETAH, "v_min": -100.0, "v_max": 900.0}
+# D4PG on HalfCheetah: DDPG's preset above (equal env steps, nets, learning rates, 1-step targets, uniform replay,
+# one actor) plus the categorical critic. A good policy earns 6-8 per step, so the discounted value at gamma 0.99
+# lies near 600-800 and an untrained one slightly below 0: 51 atoms on [-100, 900], 20 apart. Measured over 3
+# seeds (README, notebook 05 section 10): 5,786, 5,484, 7,040 after 200k steps (mean 6,103) against DDPG's 5,066.
+# acme's n = 5 made it worse here, 4,427 (data/curves/d4pg-n5_*): 5-step sums of a replay's older, noisier
+# actions, uncorrected, estimate those policies' values (notebook 05's question 3), and one actor at one update
+# per env step keeps the replay far behind the learner, where the paper's many actors keep it fresh.
+_D4PG_HALFCHEETAH = {**_HALFCHEETAH, "v_min": -100.0, "v_max": 900.0, "n_step": 1}
 # dm_control walker-walk (the paper's domain): rewards in [0, 1] over 1000 steps, so acme's support [-150, 150]
 # at gamma 0.99 (support_bounds(1, 0.99) gives +-100); HalfCheetah's nets, 150k env steps. Measured over 3 seeds:
 # 868-919 of 1,000 (mean 901) after 150k steps, 15-16 min per seed.
