@@ -53,6 +53,7 @@ PRESETS: dict[tuple[str, str], Any] = {
     # and 2 fall forward after 115-155 steps at 280-350 from 50k to 350k. At gamma 0.99 that dive (~2.3 per step
     # for ~130 steps) is worth ~168 discounted against standing's ~100, so it is a stable local optimum.
     # CleanRL's 25k-step random warm-up did not get seed 0 out of it: 368 at 200k (data/curves/td3-ls25k_*).
+    # Nor did exploration noise 0.2 get seeds 0 and 2 out: 320 and 648 at 150k (data/curves/td3-noise02_*).
     ("td3", "Hopper-v5"): TD3Config(**_LOCOMOTION),
     ("d4pg", "dmc:walker-walk"): D4PGConfig(**_D4PG_WALKER),
 }
