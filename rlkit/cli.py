@@ -157,13 +157,19 @@ def _parse_sets(items: list[str]) -> dict[str, object]:
     return out
 
 
-def _curves(args: argparse.Namespace) -> int:
-    from rlkit.curves import CheckpointMismatchError, make_curves
-
+def curves_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """The config overrides an ``rlkit curves`` command line asks for: its ``--set`` pairs and actor options."""
     overrides = _parse_sets(args.set)
     for field in ("actors", "engine", "address"):  # the off-policy trainers' actor processes (D4PG's K actors)
         if getattr(args, field) is not None:
             overrides[field] = getattr(args, field)
+    return overrides
+
+
+def _curves(args: argparse.Namespace) -> int:
+    from rlkit.curves import CheckpointMismatchError, make_curves
+
+    overrides = curves_overrides(args)
     try:
         make_curves(args.algo, args.env_id, args.seeds, jobs=args.jobs, variant=args.variant, log_dir=args.log_dir,
                     checkpoint_dir=args.checkpoint_dir, **overrides)

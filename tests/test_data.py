@@ -90,27 +90,13 @@ def test_missing_file_names_it_and_its_command(data_dir):
 
 
 def _curves_command(command: str) -> tuple[str, str, dict, str | None]:
-    """``rlkit curves ALGO ENV [--seeds ..] [-j N] [--set k=v ..] [--variant V]`` -> (algo, env, overrides, variant)."""
+    """An ``rlkit curves ...`` command line, parsed by the CLI's own parser -> (algo, env, overrides, variant)."""
     import shlex
 
-    from rlkit.cli import _parse_sets
+    from rlkit.cli import build_parser, curves_overrides
 
-    tokens = shlex.split(command)[2:]
-    algo, env_id, rest = tokens[0], tokens[1], tokens[2:]
-    sets, variant, i = [], None, 0
-    while i < len(rest):
-        if rest[i] == "--seeds":
-            i += 1
-            while i < len(rest) and not rest[i].startswith("-"):
-                i += 1
-            continue
-        assert rest[i] in ("--set", "--variant", "-j", "--log-dir", "--checkpoint-dir"), f"{command}: {rest[i]}"
-        if rest[i] == "--set":
-            sets.append(rest[i + 1])
-        elif rest[i] == "--variant":
-            variant = rest[i + 1]
-        i += 2
-    return algo, env_id, _parse_sets(sets), variant
+    args = build_parser().parse_args(shlex.split(command)[1:])
+    return args.algo, args.env_id, curves_overrides(args), args.variant
 
 
 def test_every_shipped_curve_is_remade_by_its_command_from_todays_presets():

@@ -152,8 +152,9 @@ def bc_baseline(dataset_id: str, env_id: str, expert_episodes: int, seeds: Seque
 
 def baseline_name(env_id: str, variant: str | None = None) -> str:
     """Where the BC baseline of ``env_id`` (fitted on the preset's dataset, or on a named variant's) lives in data/."""
-    prefix = f"bc-{variant}" if variant else "bc"
-    return f"imitation/{prefix}_{env_id.replace('/', '-')}.csv"
+    from rlkit.curves import curve_name  # the same portable naming and variant check as the reference curves
+
+    return "imitation/" + curve_name("bc", env_id, variant).removeprefix("curves/")
 
 
 def main(argv: list[str] | None = None) -> int:
