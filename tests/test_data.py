@@ -104,8 +104,6 @@ def test_every_shipped_curve_is_remade_by_its_command_from_todays_presets():
     command writes, and the preset with its ``--set`` overrides is the config the file records. A preset changed
     after its curve was made (the file no longer reproducible by its command) fails here. A field the file lacks
     was added to the config later and must hold its default (the behaviour the file was made with)."""
-    from dataclasses import MISSING, asdict, fields
-
     from rlkit.curves import curve_name
     from rlkit.trainers import preset
 
@@ -117,18 +115,44 @@ def test_every_shipped_curve_is_remade_by_its_command_from_todays_presets():
         algo, env_id, overrides, variant = _curves_command(command)
         written = curve_name(algo, env_id, variant)
         assert written == key, f"{key}: its command writes {written}"
-        cfg = preset(algo, env_id, **overrides)
-        now = json.loads(json.dumps({k: v for k, v in asdict(cfg).items() if k != "seed"}))
-        recorded = entry["provenance"]["config"]
-        defaults = {f.name: f.default for f in fields(cfg) if f.default is not MISSING}
-        for name, value in now.items():
-            if name in recorded:
-                assert recorded[name] == value, f"{key}: {name} is {recorded[name]!r} in the file, {value!r} now"
-            else:
-                assert name in defaults and json.loads(json.dumps(defaults[name])) == value, (
-                    f"{key}: {name} = {value!r} is neither recorded nor the default")
+        _assert_config_recorded(key, preset(algo, env_id, **overrides), entry["provenance"]["config"], skip={"seed"})
         checked += 1
     assert checked >= 30  # the course's reference curves, not an empty manifest
+
+
+def _assert_config_recorded(key: str, cfg, recorded: dict, skip: set[str] = frozenset()) -> None:
+    """``cfg`` (today's preset with the command's overrides) equals the config a data file records, field for
+    field; a field the file lacks was added later and must hold its dataclass default."""
+    from dataclasses import MISSING, asdict, fields
+
+    now = json.loads(json.dumps({k: v for k, v in asdict(cfg).items() if k not in skip}))
+    defaults = {f.name: f.default for f in fields(cfg) if f.default is not MISSING}
+    for name, value in now.items():
+        if name in recorded:
+            assert recorded[name] == value, f"{key}: {name} is {recorded[name]!r} in the file, {value!r} now"
+        else:
+            assert name in defaults and json.loads(json.dumps(defaults[name])) == value, (
+                f"{key}: {name} = {value!r} is neither recorded nor the default")
+
+
+def test_every_shipped_expert_dataset_is_remade_by_its_command_from_todays_presets():
+    """``python -m rlkit.imitation.experts ALGO ENV`` trains ``preset(ALGO, ENV)`` with the seed and overrides of
+    its ``EXPERTS`` entry: each shipped dataset's recorded policy config must be that config today, or its command
+    would record another expert (a preset changed after the dataset was made)."""
+    from rlkit.imitation.experts import EXPERTS
+    from rlkit.trainers import preset
+
+    checked = 0
+    for (algo, env_id), spec in sorted(EXPERTS.items()):
+        dataset_id = spec["dataset_id"]
+        entry = data.manifest()[f"minari/{dataset_id}/data/metadata.json"]
+        assert entry["provenance"]["command"] == f"python -m rlkit.imitation.experts {algo} {env_id}"
+        policy = json.loads(data.data_path(f"minari/{dataset_id}/data/metadata.json").read_text())["rlkit"]["policy"]
+        assert policy["preset"] == f"{algo}/{env_id}" and policy["train_seed"] == spec["train_seed"], dataset_id
+        cfg = preset(algo, env_id, seed=spec["train_seed"], **spec.get("overrides", {}))
+        _assert_config_recorded(dataset_id, cfg, policy["config"])
+        checked += 1
+    assert checked == len(EXPERTS) >= 4
 
 
 def test_every_shipped_bc_table_names_the_dataset_its_command_fits():

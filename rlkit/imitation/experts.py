@@ -41,12 +41,13 @@ EXPERTS: dict[tuple[str, str], dict[str, Any]] = {
     # at 255-365 from 60k to 140k steps and was stopped. The stronger Hopper expert is TD3's, expert-v1 below.
     ("ppo", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v0", "n_episodes": 25, "train_seed": 1,
                            "overrides": {"total_steps": 500_000, "keep_best_metric": ("eval_return", "max")}},
-    # Hopper from TD3's preset (256-256, 10k warm-up), seed 1 for 250k steps, the best of its 10 evaluations
-    # recorded: in the preset's curves run that seed hops the full 1,000 steps from 200k on, while seeds 0 and 2
-    # dive and fall at 280-350. Measured: 3,313 on the eval seeds at 225k, 25 episodes of 1,000 steps at
-    # 3,313 +- 16, 49 minutes on one core; GAIL's Hopper preset reads it.
+    # Hopper from TD3's preset with CleanRL's 256-256 nets (the preset's nets when it was made; 10k warm-up), seed 1
+    # for 250k steps, the best of its 10 evaluations recorded: with 256-256 nets that seed hops the full 1,000 steps
+    # from 200k on, while seeds 0 and 2 dive and fall at 280-350. Measured: 3,313 on the eval seeds at 225k, 25
+    # episodes of 1,000 steps at 3,313 +- 16, 49 minutes on one core; GAIL's Hopper preset reads it.
     ("td3", "Hopper-v5"): {"dataset_id": "rlkit/hopper/expert-v1", "n_episodes": 25, "train_seed": 1,
-                           "overrides": {"total_steps": 250_000, "keep_best_metric": ("eval_return", "max")}},
+                           "overrides": {"hidden": (256, 256), "total_steps": 250_000,
+                                         "keep_best_metric": ("eval_return", "max")}},
 }
 
 
