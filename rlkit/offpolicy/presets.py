@@ -52,10 +52,11 @@ PRESETS: dict[tuple[str, str], Any] = {
     # Measured over 3 seeds to 1M (data/curves/td3_Hopper-v5.csv; three processes on the 2 cores, ~139 env steps/s
     # each, 122 min): 3,243, 2,227, 3,202 at 1M (mean 2,891); over the last 5 evaluations (900k-1M) 2,537. Every
     # seed first falls forward after ~130 steps at ~300: at gamma 0.99 that dive (~2.3 per step) is worth ~168
-    # discounted against standing's ~100, a stable local optimum. Seeds 0 and 2 climb out from ~225k, seed 1 from
-    # ~500k. With CleanRL's 256-256 nets (stopped at 350k, ~53 env steps/s each) seed 1 hopped at 3,097-3,370 from
-    # 200k on while seeds 0 and 2 stayed at 280-350; CleanRL's 25k-step warm-up (seed 0: 368 at 200k,
-    # data/curves/td3-ls25k_*) and exploration noise 0.2 (320 and 648 at 150k, td3-noise02_*) did not get them out.
+    # discounted against standing's ~100, a stable local optimum. Seed 0 climbs out from ~225k, seed 2 (after a
+    # plateau near 800 from 200k) from ~475k, seed 1 from ~525k. With CleanRL's 256-256 nets (stopped at 350k,
+    # ~53 env steps/s each) seed 1 hopped at 3,097-3,370 from 200k on while seeds 0 and 2 stayed at 280-350;
+    # CleanRL's 25k-step warm-up (seed 0: 368 at 200k, data/curves/td3-ls25k_*) and exploration noise 0.2 (320 and
+    # 648 at 150k, td3-noise02_*) did not get them out.
     ("td3", "Hopper-v5"): TD3Config(**_LOCOMOTION, hidden=(128, 128)),
     ("d4pg", "dmc:walker-walk"): D4PGConfig(**_D4PG_WALKER),
 }
